@@ -1,0 +1,1 @@
+"""frde service: HTTP API, durable job store, workers and the command line."""

@@ -1,0 +1,309 @@
+"""The fibre-reinforced dielectric-elastomer law (Ahmadi & Asgari 2020, Eqs. 16, 19, 20).
+
+Energy per reference volume, in MPa (= N/mm^2 = mJ/mm^3), for deformation gradients
+``F`` of shape ``(..., 3, 3)`` and nominal fields ``E`` of shape ``(..., 3)`` in V/mm::
+
+    W = C10 (I1b - 3) + C01 (I2b - 3)                               Mooney-Rivlin, isochoric
+      + sum_f k1/(2 k2) [exp(k2 (I_f - 1)^2) - 1]   (only I_f > 1)  fibres, on the total C
+      + K/2 (J - 1)^2                                               penalty volume term
+      - eps/2 J C^-1 : (E (x) E)                                    electric term
+
+Every kernel is pure and batch-first: leading axes of ``F`` and ``E`` broadcast.
+All derivatives are taken with the nominal field ``E`` held fixed.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from solver.permittivity import maxwell_garnett
+
+EPS0_MPA_MM2_PER_V2 = 8.854187e-12
+"""Vacuum permittivity in MPa mm^2 / V^2, so that eps * E^2 is in MPa for E in V/mm."""
+
+I3 = np.eye(3)
+
+
+def _outer(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """(A (x) B)_ijkl = A_ij B_kl for batches of 3x3 tensors."""
+    return A[..., :, :, None, None] * B[..., None, None, :, :]
+
+
+def _sym_product(A: np.ndarray, B: np.ndarray | None = None) -> np.ndarray:
+    """1/2 (A_ik B_jl + A_il B_jk), the symmetrised box product (A = B = I: 4th-order I^sym)."""
+    if B is None:
+        B = A
+    t1 = A[..., :, None, :, None] * B[..., None, :, None, :]
+    t2 = A[..., :, None, None, :] * B[..., None, :, :, None]
+    return 0.5 * (t1 + t2)
+
+
+def _sym_vec_product(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """A_ik b_l b_j + A_il b_k b_j + b_i A_jk b_l + b_i A_jl b_k (minor-symmetric in ij and kl)."""
+    bb = b[..., :, None] * b[..., None, :]
+    t = A[..., :, None, :, None] * bb[..., None, :, None, :]  # A_ik b_j b_l
+    t = t + A[..., :, None, None, :] * bb[..., None, :, :, None]  # A_il b_j b_k
+    return t + np.swapaxes(t, -4, -3)  # + (i <-> j)
+
+
+def push_forward(CC: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """F_mi F_nj F_rk F_sl CC_ijkl (no 1/J factor)."""
+    return np.einsum("...mi,...nj,...rk,...sl,...ijkl->...mnrs", F, F, F, F, CC, optimize=True)
+
+
+@dataclass(frozen=True)
+class FiberDE:
+    """Mooney-Rivlin matrix + two tension-only fibre families at +-theta + penalty + electric term.
+
+    Parameters (MPa unless stated): ``c10``, ``c01`` Mooney-Rivlin constants; ``k1`` fibre
+    stiffness; ``k2`` (dimensionless) fibre exponent; ``fiber_angle_deg`` angle of the pair from
+    the X axis in the X-Y plane (None: no fibres); ``bulk_modulus`` K (None: 100 mu with
+    mu = 2 (c10 + c01)); ``eps_r`` relative permittivity (-).
+    """
+
+    c10: float
+    c01: float
+    k1: float = 0.0
+    k2: float = 0.1
+    fiber_angle_deg: float | None = None
+    bulk_modulus: float | None = None
+    eps_r: float = 1.0
+    name: str = field(default="custom", compare=False)
+
+    def __post_init__(self) -> None:
+        def need(ok: bool, what: str, allowed: str) -> None:
+            if not ok:
+                raise ValueError(f"{what} must be {allowed}")
+
+        for nm in ("c10", "c01", "k1", "k2", "eps_r"):
+            v = getattr(self, nm)
+            need(isinstance(v, int | float) and math.isfinite(v), nm, "a finite number")
+        need(self.c10 >= 0, f"c10 (= {self.c10} MPa)", ">= 0")
+        need(self.c01 >= 0, f"c01 (= {self.c01} MPa)", ">= 0")
+        need(self.c10 + self.c01 > 0, f"c10 + c01 (= {self.c10 + self.c01} MPa)", "> 0")
+        need(self.k1 >= 0, f"k1 (= {self.k1} MPa)", ">= 0")
+        need(self.k2 > 0, f"k2 (= {self.k2})", "> 0")
+        need(self.eps_r >= 1, f"eps_r (= {self.eps_r})", ">= 1")
+        if self.fiber_angle_deg is not None:
+            a = self.fiber_angle_deg
+            need(math.isfinite(a) and 0 <= a <= 90, f"fiber_angle_deg (= {a})", "in [0, 90]")
+        if self.bulk_modulus is not None:
+            K = self.bulk_modulus
+            need(math.isfinite(K) and K > 0, f"bulk_modulus (= {K} MPa)", "> 0")
+
+    # ------------------------------------------------------------------ derived constants
+    @property
+    def shear_modulus(self) -> float:
+        """Initial shear modulus mu = 2 (c10 + c01), MPa."""
+        return 2.0 * (self.c10 + self.c01)
+
+    @property
+    def bulk(self) -> float:
+        """Bulk modulus K in MPa (100 mu unless given)."""
+        return self.bulk_modulus if self.bulk_modulus is not None else 100.0 * self.shear_modulus
+
+    @property
+    def eps(self) -> float:
+        """Permittivity eps_r eps0 in MPa mm^2/V^2."""
+        return self.eps_r * EPS0_MPA_MM2_PER_V2
+
+    @property
+    def has_fibers(self) -> bool:
+        return self.fiber_angle_deg is not None and self.k1 > 0
+
+    def fiber_directions(self) -> np.ndarray:
+        """Unit reference directions A1, A2 of the two families, shape (2, 3)."""
+        t = math.radians(self.fiber_angle_deg or 0.0)
+        return np.array([[math.cos(t), math.sin(t), 0.0], [math.cos(t), -math.sin(t), 0.0]])
+
+    # ------------------------------------------------------------------ kinematics
+    def _state(self, F: np.ndarray, E: np.ndarray | None):
+        F = np.asarray(F, dtype=float)
+        if F.shape[-2:] != (3, 3):
+            raise ValueError(f"F must have shape (..., 3, 3), got {F.shape}")
+        if E is None:
+            E = np.zeros(3)
+        E = np.asarray(E, dtype=float)
+        if E.shape[-1:] != (3,):
+            raise ValueError(f"E must have shape (..., 3), got {E.shape}")
+        shape = np.broadcast_shapes(F.shape[:-2], E.shape[:-1])
+        F = np.broadcast_to(F, shape + (3, 3))
+        E = np.broadcast_to(E, shape + (3,))
+        C = np.einsum("...ki,...kj->...ij", F, F)
+        J = np.linalg.det(F)
+        Ci = np.linalg.inv(C)
+        I1 = np.trace(C, axis1=-2, axis2=-1)
+        I2 = 0.5 * (I1**2 - np.einsum("...ij,...ji->...", C, C))
+        return F, E, C, J, Ci, I1, I2
+
+    def _fiber_terms(self, C: np.ndarray):
+        """Per family: (A (x) A, I_f, dpsi/dI_f, d2psi/dI_f2), zero where I_f <= 1."""
+        out = []
+        if not self.has_fibers:
+            return out
+        for A in self.fiber_directions():
+            AA = np.outer(A, A)
+            If = np.einsum("...ij,ij->...", C, AA)
+            x = If - 1.0
+            on = x > 0.0
+            ex = np.exp(self.k2 * x**2)
+            d1 = np.where(on, self.k1 * x * ex, 0.0)
+            d2 = np.where(on, self.k1 * ex * (1.0 + 2.0 * self.k2 * x**2), 0.0)
+            out.append((AA, If, d1, d2))
+        return out
+
+    # ------------------------------------------------------------------ energy and stresses
+    def energy(self, F: np.ndarray, E: np.ndarray | None = None) -> np.ndarray:
+        """Strain + electric energy per reference volume W, shape (...), MPa."""
+        F, E, C, J, Ci, I1, I2 = self._state(F, E)
+        W = self.c10 * (J ** (-2 / 3) * I1 - 3) + self.c01 * (J ** (-4 / 3) * I2 - 3)
+        for _AA, If, _d1, _d2 in self._fiber_terms(C):
+            x = If - 1.0
+            W = W + np.where(x > 0, self.k1 / (2 * self.k2) * np.expm1(self.k2 * x**2), 0.0)
+        W = W + 0.5 * self.bulk * (J - 1.0) ** 2
+        W = W - 0.5 * self.eps * J * np.einsum("...i,...ij,...j->...", E, Ci, E)
+        return W
+
+    def pk2(self, F: np.ndarray, E: np.ndarray | None = None) -> np.ndarray:
+        """Second Piola-Kirchhoff stress S = 2 dW/dC, shape (..., 3, 3), MPa."""
+        return self.pk2_and_tangent(F, E, tangent=False)[0]
+
+    def material_tangent(self, F: np.ndarray, E: np.ndarray | None = None) -> np.ndarray:
+        """Material tangent 4 d2W/dC dC = 2 dS/dC, shape (..., 3, 3, 3, 3), MPa."""
+        return self.pk2_and_tangent(F, E)[1]
+
+    def pk2_and_tangent(self, F: np.ndarray, E: np.ndarray | None = None, tangent: bool = True):
+        """S (..., 3, 3) and 2 dS/dC (..., 3, 3, 3, 3) in one pass (None when tangent=False)."""
+        F, E, C, J, Ci, I1, I2 = self._state(F, E)
+        Jm23 = (J ** (-2 / 3))[..., None, None]
+        Jm43 = (J ** (-4 / 3))[..., None, None]
+        I1e = I1[..., None, None]
+        I2e = I2[..., None, None]
+        Je = J[..., None, None]
+        # isochoric Mooney-Rivlin: dI1b/dC = J^-2/3 (I - I1/3 C^-1),
+        #                           dI2b/dC = J^-4/3 (I1 I - C - 2/3 I2 C^-1)
+        G1 = I3 - I1e / 3 * Ci
+        G2 = I1e * I3 - C - 2 / 3 * I2e * Ci
+        S = 2 * self.c10 * Jm23 * G1 + 2 * self.c01 * Jm43 * G2
+        # volumetric penalty: K J (J - 1) C^-1
+        S = S + self.bulk * Je * (Je - 1) * Ci
+        # electric: -eps J [1/2 (E.C^-1 E) C^-1 - (C^-1 E) (x) (C^-1 E)]
+        b = np.einsum("...ij,...j->...i", Ci, E)
+        q = np.einsum("...i,...i->...", E, b)[..., None, None]
+        bb = b[..., :, None] * b[..., None, :]
+        S = S - self.eps * Je * (0.5 * q * Ci - bb)
+        fib = self._fiber_terms(C)
+        for AA, _If, d1, _d2 in fib:
+            S = S + 2 * d1[..., None, None] * AA
+        if not tangent:
+            return S, None
+
+        Ii = _sym_product(np.broadcast_to(I3, C.shape))
+        ICi = _sym_product(Ci)
+        CiCi = _outer(Ci, Ci)
+        Ib = np.broadcast_to(I3, C.shape)
+        J4 = Je[..., None, None]
+        # dS/dC of each part (then x2)
+        d_iso1 = (2 * self.c10 * Jm23[..., None, None]) * (
+            -_outer(G1, Ci) / 3 - _outer(Ci, Ib) / 3 + I1e[..., None, None] / 3 * ICi
+        )
+        d_iso2 = (2 * self.c01 * Jm43[..., None, None]) * (
+            -2 / 3 * _outer(G2, Ci)
+            + _outer(Ib, Ib)
+            - Ii
+            - 2 / 3 * _outer(Ci, I1e * Ib - C)
+            + 2 / 3 * I2e[..., None, None] * ICi
+        )
+        d_vol = self.bulk * ((2 * J4 - 1) * J4 / 2 * CiCi - J4 * (J4 - 1) * ICi)
+        d_el = (-self.eps * J4) * (
+            0.5 * _outer(0.5 * q * Ci - bb, Ci)
+            - 0.5 * _outer(Ci, bb)
+            - 0.5 * q[..., None, None] * ICi
+            + 0.5 * _sym_vec_product(Ci, b)
+        )
+        dS = d_iso1 + d_iso2 + d_vol + d_el
+        for AA, _If, _d1, d2 in fib:
+            dS = dS + 2 * d2[..., None, None, None, None] * _outer(AA, AA)
+        return S, 2 * dS
+
+    def cauchy(self, F: np.ndarray, E: np.ndarray | None = None) -> np.ndarray:
+        """Cauchy stress sigma = F S F^T / J (paper Eq. 29), shape (..., 3, 3), MPa."""
+        F = np.asarray(F, dtype=float)
+        S = self.pk2(F, E)
+        F = np.broadcast_to(F, S.shape)
+        J = np.linalg.det(F)[..., None, None]
+        return np.einsum("...mi,...ij,...nj->...mn", F, S, F) / J
+
+    def jaumann_tangent(self, F: np.ndarray, E: np.ndarray | None = None) -> np.ndarray:
+        """Tangent of the Jaumann rate of Kirchhoff stress / J (Abaqus DDSDDE), (..., 3,3,3,3), MPa.
+
+        C_mnrs = F_mi F_nj F_rk F_sl (2 dS/dC)_ijkl / J
+                 + 1/2 (sigma_mr d_ns + sigma_ns d_mr + sigma_ms d_nr + sigma_nr d_ms),
+        so that tau(F_hat) - tau(F) ~ J C : d_eps for F_hat = (I + d_eps) F, d_eps symmetric.
+        """
+        F = np.asarray(F, dtype=float)
+        S, CC = self.pk2_and_tangent(F, E)
+        F = np.broadcast_to(F, S.shape)
+        J = np.linalg.det(F)
+        sig = np.einsum("...mi,...ij,...nj->...mn", F, S, F) / J[..., None, None]
+        c = push_forward(CC, F) / J[..., None, None, None, None]
+        Ib = np.broadcast_to(I3, sig.shape)
+        return c + _sym_product(sig, Ib) + _sym_product(Ib, sig)
+
+
+# ---------------------------------------------------------------------- presets
+K1_TABLE_MPA = {0.0: 78.93, 15.0: 12.08, 30.0: 3.07, 45.0: 1.88}
+"""The paper's Table 2: k1 (MPa) of cotton-reinforced silicone by fibre angle (k2 = 0.1)."""
+
+PRESETS = {
+    "cotton-silicone": dict(c10=0.12780, c01=0.00139, k2=0.1),
+    "silicone": dict(c10=0.12780, c01=0.00139, eps_r=3.3),
+    "vhb4905": dict(c10=0.016, c01=0.0073, eps_r=4.7),
+}
+
+
+def cotton_silicone_eps_r() -> float:
+    """Maxwell-Garnett permittivity of silicone (3.3) with 51.8 % cotton (3.18): about 3.23."""
+    return maxwell_garnett(eps_matrix=3.3, eps_inclusion=3.18, volume_fraction=0.518)
+
+
+def k1_for_angle(angle_deg: float) -> float:
+    """k1 (MPa) of cotton-silicone at a fibre angle in [0, 90] degrees.
+
+    Table 2 at 0/15/30/45 deg; angles > 45 use k1(90 - angle) (the paper's complementary-angle
+    rule); between table angles log k1 is interpolated linearly (k1 spans two decades).
+    """
+    if not (0.0 <= angle_deg <= 90.0):
+        raise ValueError(f"fiber_angle_deg (= {angle_deg}) must be in [0, 90]")
+    a = 90.0 - angle_deg if angle_deg > 45.0 else angle_deg
+    xs = np.array(sorted(K1_TABLE_MPA))
+    ys = np.log([K1_TABLE_MPA[x] for x in xs])
+    return float(np.exp(np.interp(a, xs, ys)))
+
+
+def preset(name: str, fiber_angle_deg: float | None = None, **overrides) -> FiberDE:
+    """A named material: "cotton-silicone", "silicone" or "vhb4905" (paper Secs. 3, 4.2, 5).
+
+    For "cotton-silicone" k1 follows the fibre angle (Table 2 and the complementary-angle rule)
+    and eps_r the Maxwell-Garnett estimate; ``overrides`` (c10, c01, k1, k2, eps_r,
+    bulk_modulus) replace any preset value.
+    """
+    if name not in PRESETS:
+        raise ValueError(f"material must be one of {sorted(PRESETS)}, got {name!r}")
+    params = dict(PRESETS[name])
+    if name == "cotton-silicone":
+        params["eps_r"] = cotton_silicone_eps_r()
+        if fiber_angle_deg is not None:
+            params["k1"] = k1_for_angle(fiber_angle_deg)
+    elif fiber_angle_deg is not None and "k1" not in overrides:
+        raise ValueError(
+            f"material {name!r} has no fibres: give k1_MPa to add fibres at {fiber_angle_deg} deg"
+        )
+    unknown = set(overrides) - {"c10", "c01", "k1", "k2", "eps_r", "bulk_modulus"}
+    if unknown:
+        raise ValueError(f"unknown material parameter(s): {sorted(unknown)}")
+    params.update({k: v for k, v in overrides.items() if v is not None})
+    return FiberDE(fiber_angle_deg=fiber_angle_deg, name=name, **params)

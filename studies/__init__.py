@@ -1,0 +1,1 @@
+"""frde studies: a base case plus axes to sweep; expansion, hashes, tables and plots."""
