@@ -298,7 +298,7 @@ def preset(name: str, fiber_angle_deg: float | None = None, **overrides) -> Fibe
         params["eps_r"] = cotton_silicone_eps_r()
         if fiber_angle_deg is not None:
             params["k1"] = k1_for_angle(fiber_angle_deg)
-    elif fiber_angle_deg is not None and "k1" not in overrides:
+    elif fiber_angle_deg is not None and overrides.get("k1") is None:
         raise ValueError(
             f"material {name!r} has no fibres: give k1_MPa to add fibres at {fiber_angle_deg} deg"
         )

@@ -1,0 +1,215 @@
+"""Case files: validated pydantic models of one actuator problem (the public contract).
+
+A case is TOML on the command line (``frde solve CASE.toml``) and the same fields as JSON for
+``POST /v1/jobs``. Unknown fields and out-of-range values are rejected with a ``CaseError`` whose
+message names the field and the allowed range. Every field carries its unit in its name.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import tomllib
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError
+
+from solver import __version__
+
+
+class CaseError(ValueError):
+    """A case failed validation. ``errors`` lists ``{"field": dotted.path, "message": ...}``."""
+
+    def __init__(self, errors: list[dict[str, str]]):
+        self.errors = errors
+        super().__init__("; ".join(f"{e['field']}: {e['message']}" for e in errors))
+
+
+class _Spec(BaseModel):
+    model_config = ConfigDict(extra="forbid", validate_assignment=True)
+
+
+class MaterialSpec(_Spec):
+    """A preset material; any parameter given here overrides the preset's value."""
+
+    material: Literal["cotton-silicone", "silicone", "vhb4905"] = "cotton-silicone"
+    fiber_angle_deg: float | None = Field(None, ge=0.0, le=90.0)
+    c10_MPa: float | None = Field(None, ge=0.0, le=1e3)
+    c01_MPa: float | None = Field(None, ge=0.0, le=1e3)
+    k1_MPa: float | None = Field(None, ge=0.0, le=1e4)
+    k2: float | None = Field(None, gt=0.0, le=100.0)
+    eps_r: float | None = Field(None, ge=1.0, le=1e4)
+    bulk_modulus_MPa: float | None = Field(None, gt=0.0, le=1e6)
+
+    def build(self):
+        """The FiberDE law this spec describes (raises ValueError on an inconsistent set)."""
+        from solver.material import preset
+
+        return preset(
+            self.material,
+            self.fiber_angle_deg,
+            c10=self.c10_MPa,
+            c01=self.c01_MPa,
+            k1=self.k1_MPa,
+            k2=self.k2,
+            eps_r=self.eps_r,
+            bulk_modulus=self.bulk_modulus_MPa,
+        )
+
+
+class MeshSpec(_Spec):
+    """Element counts. ``order`` 2 = 20-node serendipity hexahedra ("hex20"), 27 = triquadratic."""
+
+    elements_length: int = Field(..., ge=1, le=2000)
+    elements_width: int = Field(..., ge=1, le=200)
+    elements_per_layer: int = Field(..., ge=1, le=50)
+    order: Literal[2, 27] = 2
+    grading: float = Field(1.0, ge=0.0, le=1.0, description="0 uniform .. 1 cosine along X")
+
+
+class SolverSpec(_Spec):
+    """Nonlinear-solver controls; the defaults suit every shipped problem."""
+
+    rtol: float = Field(1e-8, gt=0.0, le=1e-2)
+    max_iterations: int = Field(25, ge=2, le=200)
+    min_increment_fraction: float = Field(1e-4, gt=0.0, le=0.5)
+    max_substeps: int = Field(2000, ge=1, le=100000)
+
+
+class BilayerGeometry(_Spec):
+    length_mm: float = Field(100.0, gt=0.0, le=10000.0)
+    width_mm: float = Field(10.0, gt=0.0, le=10000.0)
+    active_thickness_mm: float = Field(0.25, gt=0.0, le=1000.0)
+    passive_thickness_mm: float = Field(0.25, gt=0.0, le=1000.0)
+
+
+class BilayerLoading(_Spec):
+    voltage_V: float = Field(4000.0, ge=0.0, le=1e6)
+    increments: int = Field(4, ge=1, le=1000)
+    tip: Literal["free", "blocked"] = "free"
+
+
+class BilayerCase(_Spec):
+    """Bending actuator: active (electroded) layer on top of a passive layer, clamped at X = 0."""
+
+    problem: Literal["bilayer"] = "bilayer"
+    geometry: BilayerGeometry = BilayerGeometry()
+    active: MaterialSpec = MaterialSpec(material="cotton-silicone")
+    passive: MaterialSpec = MaterialSpec(material="silicone")
+    loading: BilayerLoading = BilayerLoading()
+    mesh: MeshSpec | None = None
+    solver: SolverSpec = SolverSpec()
+
+
+class PureShearGeometry(_Spec):
+    width_mm: float = Field(60.0, gt=0.0, le=10000.0)
+    height_mm: float = Field(5.0, gt=0.0, le=10000.0)
+    thickness_mm: float = Field(0.5, gt=0.0, le=1000.0)
+
+
+class Prestretch(_Spec):
+    horizontal: float = Field(2.0, ge=1.0, le=10.0)
+    vertical: float = Field(2.36, ge=1.0, le=10.0)
+
+
+class PureShearLoading(_Spec):
+    voltage_V: float = Field(5000.0, ge=0.0, le=1e6)
+    increments: int = Field(5, ge=1, le=1000)
+
+
+class PureShearCase(_Spec):
+    """VHB strip between two rigid clamps: pre-stretch, dead load, then voltage (paper Sec. 4.2)."""
+
+    problem: Literal["pure_shear"] = "pure_shear"
+    geometry: PureShearGeometry = PureShearGeometry()
+    material: MaterialSpec = MaterialSpec(material="vhb4905")
+    prestretch: Prestretch = Prestretch()
+    loading: PureShearLoading = PureShearLoading()
+    mesh: MeshSpec | None = None
+    solver: SolverSpec = SolverSpec()
+
+
+class TensileGeometry(_Spec):
+    length_mm: float = Field(60.0, gt=0.0, le=10000.0)
+    width_mm: float = Field(10.0, gt=0.0, le=10000.0)
+    thickness_mm: float = Field(2.0, gt=0.0, le=1000.0)
+
+
+class TensileLoading(_Spec):
+    stretch: float = Field(1.3, gt=1.0, le=3.0)
+    increments: int = Field(6, ge=1, le=1000)
+
+
+class TensileCase(_Spec):
+    """Clamped strip of fibre-reinforced silicone pulled along X (paper Sec. 4.1)."""
+
+    problem: Literal["tensile"] = "tensile"
+    geometry: TensileGeometry = TensileGeometry()
+    material: MaterialSpec = MaterialSpec(material="cotton-silicone", fiber_angle_deg=30.0)
+    loading: TensileLoading = TensileLoading()
+    mesh: MeshSpec | None = None
+    solver: SolverSpec = SolverSpec()
+
+
+Case = Annotated[BilayerCase | PureShearCase | TensileCase, Field(discriminator="problem")]
+_ADAPTER: TypeAdapter = TypeAdapter(Case)
+_PROBLEMS = {"bilayer": BilayerCase, "pure_shear": PureShearCase, "tensile": TensileCase}
+
+
+def _message(err: dict[str, Any]) -> dict[str, str]:
+    loc = [str(p) for p in err["loc"]]
+    if loc and loc[0] in _PROBLEMS:  # the union tag pydantic puts first
+        loc = loc[1:]
+    where = ".".join(loc) or "(case)"
+    kind = err["type"]
+    if kind == "extra_forbidden":
+        return {"field": where, "message": "unknown field"}
+    if kind in ("union_tag_invalid", "union_tag_not_found"):
+        return {"field": "problem", "message": f"must be one of {sorted(_PROBLEMS)}"}
+    return {"field": where, "message": err["msg"]}
+
+
+def parse_case(data: dict[str, Any] | BaseModel) -> BilayerCase | PureShearCase | TensileCase:
+    """Validate a case given as a dict (TOML/JSON); ``problem`` defaults to "bilayer"."""
+    if isinstance(data, BaseModel):
+        data = data.model_dump()
+    if not isinstance(data, dict):
+        raise CaseError([{"field": "(case)", "message": "must be a table/object of fields"}])
+    data = {"problem": "bilayer", **data}
+    try:
+        case = _ADAPTER.validate_python(data)
+    except ValidationError as exc:
+        raise CaseError([_message(e) for e in exc.errors()]) from None
+    # material parameters that only make sense together (e.g. fibres on a fibre-less preset)
+    for name in ("active", "passive", "material"):
+        spec = getattr(case, name, None)
+        if spec is not None:
+            try:
+                spec.build()
+            except ValueError as exc:
+                raise CaseError([{"field": name, "message": str(exc)}]) from None
+    return case
+
+
+def load_case(path: str | Path) -> BilayerCase | PureShearCase | TensileCase:
+    """Read and validate a TOML (or .json) case file."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"case file not found: {path}")
+    text = path.read_text()
+    try:
+        data = json.loads(text) if path.suffix == ".json" else tomllib.loads(text)
+    except (tomllib.TOMLDecodeError, json.JSONDecodeError) as exc:
+        raise CaseError([{"field": "(file)", "message": f"{path.name}: {exc}"}]) from None
+    return parse_case(data)
+
+
+def case_hash(case: BaseModel, version: str = __version__) -> str:
+    """SHA-256 of the fully resolved case (defaults filled in) and the solver version."""
+    payload = json.dumps(
+        {"case": case.model_dump(mode="json"), "version": version},
+        sort_keys=True,
+        separators=(",", ":"),
+    )
+    return hashlib.sha256(payload.encode()).hexdigest()
