@@ -58,6 +58,22 @@ class MaterialSpec(_Spec):
         )
 
 
+class ActiveMaterialSpec(MaterialSpec):
+    material: Literal["cotton-silicone", "silicone", "vhb4905"] = "cotton-silicone"
+
+
+class PassiveMaterialSpec(MaterialSpec):
+    material: Literal["cotton-silicone", "silicone", "vhb4905"] = "silicone"
+
+
+class VHBMaterialSpec(MaterialSpec):
+    material: Literal["cotton-silicone", "silicone", "vhb4905"] = "vhb4905"
+
+
+class FibreMaterialSpec(MaterialSpec):
+    fiber_angle_deg: float | None = Field(30.0, ge=0.0, le=90.0)
+
+
 class MeshSpec(_Spec):
     """Element counts. ``order`` 2 = 20-node serendipity hexahedra ("hex20"), 27 = triquadratic."""
 
@@ -95,8 +111,8 @@ class BilayerCase(_Spec):
 
     problem: Literal["bilayer"] = "bilayer"
     geometry: BilayerGeometry = BilayerGeometry()
-    active: MaterialSpec = MaterialSpec(material="cotton-silicone")
-    passive: MaterialSpec = MaterialSpec(material="silicone")
+    active: ActiveMaterialSpec = ActiveMaterialSpec()
+    passive: PassiveMaterialSpec = PassiveMaterialSpec()
     loading: BilayerLoading = BilayerLoading()
     mesh: MeshSpec | None = None
     solver: SolverSpec = SolverSpec()
@@ -123,7 +139,7 @@ class PureShearCase(_Spec):
 
     problem: Literal["pure_shear"] = "pure_shear"
     geometry: PureShearGeometry = PureShearGeometry()
-    material: MaterialSpec = MaterialSpec(material="vhb4905")
+    material: VHBMaterialSpec = VHBMaterialSpec()
     prestretch: Prestretch = Prestretch()
     loading: PureShearLoading = PureShearLoading()
     mesh: MeshSpec | None = None
@@ -146,7 +162,7 @@ class TensileCase(_Spec):
 
     problem: Literal["tensile"] = "tensile"
     geometry: TensileGeometry = TensileGeometry()
-    material: MaterialSpec = MaterialSpec(material="cotton-silicone", fiber_angle_deg=30.0)
+    material: FibreMaterialSpec = FibreMaterialSpec()
     loading: TensileLoading = TensileLoading()
     mesh: MeshSpec | None = None
     solver: SolverSpec = SolverSpec()
