@@ -42,3 +42,73 @@ class Mesh:
         if d[i] > tol * max(1.0, float(np.abs(self.points).max())):
             raise ValueError(f"no mesh node at {tuple(point)} (nearest is {d[i]:.3g} mm away)")
         return i
+
+
+def graded_coordinates(length: float, n: int, grading: float = 0.0) -> np.ndarray:
+    """n + 1 element boundaries on [0, length]: uniform (grading 0) to cosine (grading 1).
+
+    Cosine spacing clusters elements towards both ends (boundary layers at a clamp or a
+    blocked face); intermediate values blend the two linearly.
+    """
+    s = np.linspace(0.0, 1.0, n + 1)
+    c = 0.5 * (1.0 - np.cos(np.pi * s))
+    return length * ((1.0 - grading) * s + grading * c)
+
+
+def layered_box(
+    x_edges: np.ndarray,
+    y_edges: np.ndarray,
+    layers: list[tuple[str, np.ndarray]],
+    cell_type: str = "hexahedron20",
+) -> Mesh:
+    """Structured hexahedral mesh of a box stacked in Z from layers.
+
+    x_edges, y_edges: element boundaries (mm). layers: (region name, z boundaries (mm)) from
+    bottom to top; consecutive layers share their interface. Quadratic cells get straight-edge
+    mid-nodes. Regions name the elements of each layer.
+    """
+    from solver.fem.elements import element_for
+
+    ref = element_for(cell_type).ref_nodes
+    order = 1 if cell_type == "hexahedron" else 2
+    z_edges = [layers[0][1][0]]
+    region_of_k = []
+    for name, zs in layers:
+        if not np.isclose(zs[0], z_edges[-1]):
+            raise ValueError(f"layer {name!r} does not start where the previous one ends")
+        z_edges.extend(zs[1:])
+        region_of_k.extend([name] * (len(zs) - 1))
+    edges = [np.asarray(x_edges, float), np.asarray(y_edges, float), np.asarray(z_edges, float)]
+
+    def refine(e: np.ndarray) -> np.ndarray:  # element boundaries -> node lines (with mid-nodes)
+        if order == 1:
+            return e
+        out = np.empty(2 * len(e) - 1)
+        out[0::2] = e
+        out[1::2] = 0.5 * (e[:-1] + e[1:])
+        return out
+
+    lines = [refine(e) for e in edges]
+    shape = tuple(len(v) for v in lines)
+    I, J, K = np.meshgrid(*[np.arange(s) for s in shape], indexing="ij")
+    if cell_type == "hexahedron20":  # serendipity: no node with two or more mid-indices
+        keep = ((I % 2) + (J % 2) + (K % 2)) <= 1
+    else:
+        keep = np.ones(shape, bool)
+    node_id = -np.ones(shape, dtype=np.int64)
+    node_id[keep] = np.arange(int(keep.sum()))
+    points = np.stack(
+        [lines[0][I[keep]], lines[1][J[keep]], lines[2][K[keep]]], axis=-1
+    )
+    ne = [len(e) - 1 for e in edges]
+    ei, ej, ek = np.meshgrid(*[np.arange(n) for n in ne], indexing="ij")
+    ei, ej, ek = ei.ravel(), ej.ravel(), ek.ravel()
+    r = (ref * (order / 2) + order / 2).astype(int)  # reference -1,0,1 -> local grid offsets
+    gi = order * ei[:, None] + r[None, :, 0]
+    gj = order * ej[:, None] + r[None, :, 1]
+    gk = order * ek[:, None] + r[None, :, 2]
+    cells = node_id[gi, gj, gk]
+    assert (cells >= 0).all()
+    names = np.array(region_of_k)[ek]
+    regions = {name: np.flatnonzero(names == name) for name, _ in layers}
+    return Mesh(points=points, cells=cells, cell_type=cell_type, regions=regions)

@@ -1,0 +1,111 @@
+"""Boundary conditions: prescribed displacements and rigid ties, and the reduced unknowns they leave.
+
+Values are functions of the stage load factor lam in [0, 1]. A ``Dirichlet`` prescribes one
+displacement component (mm) on a node set; a ``Tie`` makes every node of a set share one
+unknown displacement component, either prescribed (``displacement_mm``) or loaded by a dead
+force (``force_N``, total on the set).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+
+def constant(value) -> Callable[[float], np.ndarray | float]:
+    return lambda lam: value
+
+
+def ramp(start, end) -> Callable[[float], np.ndarray | float]:
+    """Linear in the load factor: start at lam = 0, end at lam = 1 (scalars or arrays)."""
+    start = np.asarray(start, float)
+    end = np.asarray(end, float)
+    return lambda lam: start + lam * (end - start)
+
+
+@dataclass
+class Dirichlet:
+    nodes: np.ndarray
+    component: int
+    value_mm: Callable[[float], np.ndarray | float]
+    name: str = ""
+
+
+@dataclass
+class Tie:
+    nodes: np.ndarray
+    component: int
+    displacement_mm: Callable[[float], float] | None = None
+    force_N: Callable[[float], float] | None = None
+    name: str = ""
+
+    def __post_init__(self):
+        if (self.displacement_mm is None) == (self.force_N is None):
+            raise ValueError(f"tie {self.name!r}: give exactly one of displacement_mm, force_N")
+
+
+@dataclass
+class DofMap:
+    """Reduced unknowns q of one constraint set: u = u_prescribed + T q (T is 0/1)."""
+
+    red: np.ndarray  # (ndof,) reduced index or -1
+    n_red: int
+    prescribed: list[tuple[np.ndarray, Callable[[float], np.ndarray | float]]]
+    tie_columns: list[tuple[int, Callable[[float], float]]]  # (reduced index, force_N)
+
+    @classmethod
+    def build(cls, ndof: int, dirichlet: list[Dirichlet], ties: list[Tie]) -> DofMap:
+        red = np.zeros(ndof, dtype=np.int64)  # 0 = free, -1 = prescribed, -2-k = tie k
+        prescribed = []
+        for bc in dirichlet:
+            dofs = 3 * np.asarray(bc.nodes) + bc.component
+            red[dofs] = -1
+            prescribed.append((dofs, bc.value_mm))
+        forced = []
+        for k, tie in enumerate(ties):
+            dofs = 3 * np.asarray(tie.nodes) + tie.component
+            if (red[dofs] == -1).any():
+                raise ValueError(f"tie {tie.name!r} overlaps a prescribed displacement")
+            if tie.displacement_mm is not None:
+                red[dofs] = -1
+                fn = tie.displacement_mm
+                prescribed.append((dofs, fn))
+            else:
+                red[dofs] = -2 - k
+                forced.append((k, dofs, tie.force_N))
+        free = red == 0
+        out = np.full(ndof, -1, dtype=np.int64)
+        out[free] = np.arange(int(free.sum()))
+        n = int(free.sum())
+        tie_columns = []
+        for _k, dofs, force in forced:
+            out[dofs] = n
+            tie_columns.append((n, force))
+            n += 1
+        return cls(red=out, n_red=n, prescribed=prescribed, tie_columns=tie_columns)
+
+    def prescribed_values(self, u: np.ndarray, lam: float) -> None:
+        """Write the prescribed displacements at load factor lam into the flat vector u."""
+        for dofs, fn in self.prescribed:
+            u[dofs] = fn(lam)
+
+    def external_force(self, lam: float) -> np.ndarray:
+        """Dead forces on the reduced unknowns (n_red,), N."""
+        f = np.zeros(self.n_red)
+        for col, fn in self.tie_columns:
+            f[col] += fn(lam)
+        return f
+
+    def reduce(self, r_full: np.ndarray) -> np.ndarray:
+        """T^T r: sum of full-dof values into the reduced unknowns."""
+        m = self.red >= 0
+        return np.bincount(self.red[m], r_full[m], minlength=self.n_red)
+
+    def expand(self, q: np.ndarray) -> np.ndarray:
+        """T q as a full vector (zero on prescribed dofs)."""
+        out = np.zeros(len(self.red))
+        m = self.red >= 0
+        out[m] = q[self.red[m]]
+        return out

@@ -1,0 +1,243 @@
+"""Newton-Raphson with load stepping: stages, adaptive increments, limit points.
+
+A solve runs a list of stages; each stage ramps its load factor lam from 0 to 1 and reports at
+``n_reports`` equally spaced values, whatever internal increments it needs. An increment that
+fails (no convergence, a non-finite residual, or det F <= 0 anywhere) is cut back; easy ones
+grow. When the increment falls below ``min_increment`` the solve stops with status
+``limit_point`` and keeps every converged report.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from solver.fem.assembly import Assembler, NonPositiveJacobian, SparsePattern
+from solver.fem.constraints import Dirichlet, DofMap, Tie
+from solver.fem.linear import make_linear_solver
+
+log = logging.getLogger("frde.newton")
+
+
+class Cancelled(Exception):
+    """The caller asked the solve to stop (``should_stop`` returned True)."""
+
+
+@dataclass
+class Stage:
+    """One loading stage: constraints and the field scale as functions of lam in [0, 1]."""
+
+    name: str
+    n_reports: int
+    dirichlet: list[Dirichlet]
+    ties: list[Tie] = field(default_factory=list)
+    field_scale: Callable[[float], float] = lambda lam: 0.0
+    values: Callable[[float], dict] = lambda lam: {}  # reported with each step, e.g. voltage_V
+
+
+@dataclass
+class NewtonOptions:
+    rtol: float = 1e-8  # on ||r|| relative to the scale of the internal forces
+    max_iterations: int = 25
+    min_increment: float = 1e-4  # of a stage's load range
+    max_substeps: int = 2000
+    grow: float = 1.5
+    cut: float = 0.25
+    easy_iterations: int = 5
+    line_search_steps: int = 4
+    linear_solver: str | None = None
+
+
+@dataclass
+class Report:
+    """The converged state at one requested load level."""
+
+    stage: str
+    lam: float
+    values: dict
+    u: np.ndarray  # (n_nodes, 3) mm
+    internal_force: np.ndarray  # (ndof,) N, = reactions on prescribed dofs
+    field_scale: float
+    newton_iterations: int  # since the previous report
+    increments: int
+
+
+@dataclass
+class SolveResult:
+    status: str  # "completed" | "limit_point" | "failed"
+    message: str
+    reports: list[Report]
+    history: list[dict]
+    linear_solver: str
+    timings: dict
+
+
+def extrapolate(points: list[tuple[float, np.ndarray]], lam: float) -> np.ndarray:
+    """Lagrange extrapolation of the converged path (lam_i, q_i) to lam (linear or quadratic)."""
+    out = np.zeros_like(points[-1][1])
+    for i, (li, qi) in enumerate(points):
+        w = 1.0
+        for j, (lj, _) in enumerate(points):
+            if j != i:
+                w *= (lam - lj) / (li - lj)
+        out += w * qi
+    return out
+
+
+def solve(
+    assembler: Assembler,
+    stages: list[Stage | Callable[[list[Report]], Stage]],
+    options: NewtonOptions | None = None,
+    on_report: Callable[[Report], None] | None = None,
+    should_stop: Callable[[], bool] | None = None,
+) -> SolveResult:
+    """Run the stages in order. A stage may be given as a function of the reports so far."""
+    opt = options or NewtonOptions()
+    lin_name, lin_solve = make_linear_solver(opt.linear_solver)
+    ndof = assembler.ndof
+    u = np.zeros(ndof)
+    reports: list[Report] = []
+    history: list[dict] = []
+    timings = {"assembly_s": 0.0, "linear_solve_s": 0.0, "pattern_s": 0.0}
+    substeps = 0
+
+    def assemble(u_flat, scale, tangent=True):
+        t = time.perf_counter()
+        try:
+            return assembler.assemble(u_flat.reshape(-1, 3), scale, tangent)
+        finally:
+            timings["assembly_s"] += time.perf_counter() - t
+
+    for stage_or_fn in stages:
+        stage = stage_or_fn if isinstance(stage_or_fn, Stage) else stage_or_fn(reports)
+        t0 = time.perf_counter()
+        dm = DofMap.build(ndof, stage.dirichlet, stage.ties)
+        pattern = SparsePattern(assembler.edof, dm.red, dm.n_red)
+        timings["pattern_s"] += time.perf_counter() - t0
+        m = dm.red >= 0
+        q = np.zeros(dm.n_red)
+        q[dm.red[m]] = u[m]
+
+        def state(q_, lam_, dm=dm):
+            uf = dm.expand(q_)
+            dm.prescribed_values(uf, lam_)
+            return uf
+
+        def newton(q_start, lam_, stage=stage, dm=dm, pattern=pattern):
+            """Returns (ok, q, iterations, u_full, r_full, reason)."""
+            scale = stage.field_scale(lam_)
+            f_ext = dm.external_force(lam_)
+            q_ = q_start.copy()
+            uf = state(q_, lam_)
+            try:
+                r, r_abs, Ke = assemble(uf, scale)
+            except NonPositiveJacobian as exc:
+                return False, q_, 0, uf, None, str(exc)
+            rr = dm.reduce(r) - f_ext
+            for it in range(1, opt.max_iterations + 1):
+                if should_stop is not None and should_stop():
+                    raise Cancelled("stopped on request")
+                fref = max(float(np.linalg.norm(dm.reduce(r_abs))), float(np.linalg.norm(f_ext)))
+                nr = float(np.linalg.norm(rr))
+                history.append(
+                    dict(stage=stage.name, lam=lam_, iteration=it - 1, residual_norm=nr, reference=fref)
+                )
+                log.debug("%s lam=%.6g it=%d |r|=%.3e (ref %.3e)", stage.name, lam_, it - 1, nr, fref)
+                if not np.isfinite(nr):
+                    return False, q_, it, uf, r, "non-finite residual"
+                if nr <= opt.rtol * fref or nr == 0.0:
+                    return True, q_, it - 1, uf, r, ""
+                t = time.perf_counter()
+                K = pattern.matrix(Ke)
+                dq = lin_solve(K, -rr)
+                timings["linear_solve_s"] += time.perf_counter() - t
+                if not np.all(np.isfinite(dq)):
+                    return False, q_, it, uf, r, "singular tangent"
+                # safeguard: halve the step while it inverts an element or gives a non-finite
+                # residual (a residual- or energy-based line search slows Newton down here: the
+                # linearised rotations of a thin strip raise |r| for one iteration, then it drops)
+                alpha = 1.0
+                for _ls in range(opt.line_search_steps + 1):
+                    q_try = q_ + alpha * dq
+                    uf_try = state(q_try, lam_)
+                    try:
+                        r_t, r_abs_t, Ke_t = assemble(uf_try, scale)
+                        rr_t = dm.reduce(r_t) - f_ext
+                        if np.isfinite(rr_t).all():
+                            break
+                    except NonPositiveJacobian:
+                        pass
+                    alpha *= 0.5
+                else:
+                    return False, q_, it, uf, r, "no admissible Newton step (det F <= 0)"
+                q_, uf, r, r_abs, Ke, rr = q_try, uf_try, r_t, r_abs_t, Ke_t, rr_t
+            return False, q_, opt.max_iterations, uf, r, f"no convergence in {opt.max_iterations} iterations"
+
+        lam = 0.0
+        base = 1.0 / stage.n_reports
+        dlam = base
+        path: list[tuple[float, np.ndarray]] = [(0.0, q.copy())]  # converged (lam, q) of this stage
+        its_since_report = 0
+        incs_since_report = 0
+        for k in range(1, stage.n_reports + 1):
+            target = k / stage.n_reports
+            while lam < target - 1e-12:
+                substeps += 1
+                if substeps > opt.max_substeps:
+                    return SolveResult(
+                        "failed",
+                        f"more than {opt.max_substeps} increments in stage {stage.name!r} "
+                        f"(stopped at load factor {lam:.4g})",
+                        reports, history, lin_name, timings,
+                    )
+                lam_try = min(lam + dlam, target)
+                if target - lam_try < 1e-3 * base:
+                    lam_try = target
+                q_pred = extrapolate(path[-3:], lam_try) if len(path) > 1 else q
+                ok, q_new, its, uf, r, why = newton(q_pred, lam_try)
+                its_since_report += its
+                if not ok and q_pred is not q:  # retry without the predictor before cutting
+                    ok, q_new, its2, uf, r, why = newton(q, lam_try)
+                    its_since_report += its2
+                    its += its2
+                if ok:
+                    log.info("%s: lam %.6g converged in %d iterations", stage.name, lam_try, its)
+                    q, lam = q_new, lam_try
+                    path.append((lam, q))
+                    incs_since_report += 1
+                    if its <= opt.easy_iterations:
+                        dlam = min(dlam * opt.grow, base)
+                else:
+                    dlam *= opt.cut
+                    log.info("%s: lam %.6g failed (%s); increment cut to %.3g", stage.name, lam_try, why, dlam)
+                    if dlam < opt.min_increment:
+                        vals = stage.values(lam)
+                        where = ", ".join(f"{k_}={v:.6g}" for k_, v in vals.items())
+                        return SolveResult(
+                            "limit_point",
+                            f"no equilibrium beyond load factor {lam:.6g} of stage {stage.name!r}"
+                            f" ({where}): the increment fell below {opt.min_increment:g} ({why})",
+                            reports, history, lin_name, timings,
+                        )
+            uf = state(q, lam)
+            r_full, _, _ = assemble(uf, stage.field_scale(lam), tangent=False)
+            rep = Report(
+                stage=stage.name,
+                lam=lam,
+                values=stage.values(lam),
+                u=uf.reshape(-1, 3).copy(),
+                internal_force=r_full,
+                field_scale=stage.field_scale(lam),
+                newton_iterations=its_since_report,
+                increments=incs_since_report,
+            )
+            reports.append(rep)
+            its_since_report = incs_since_report = 0
+            if on_report is not None:
+                on_report(rep)
+        u = state(q, lam)
+    return SolveResult("completed", "", reports, history, lin_name, timings)

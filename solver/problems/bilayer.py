@@ -1,0 +1,84 @@
+"""Bilayer bending actuator (BENCHMARKS B3, paper Sec. 5).
+
+Passive layer 0 <= Z <= t_p, active (electroded) layer t_p <= Z <= t_p + t_a, both L x W.
+The face X = 0 is clamped; the nominal field E = (0, 0, V / t_a) acts in the active layer and
+ramps with the voltage. ``tip = "free"`` reports the displacement of (L, W/2, t_p);
+``tip = "blocked"`` holds u_z = 0 on the face X = L and reports the magnitude of its total Z
+reaction. A +-theta fibre pair is mirror-symmetric about Y = W/2, so with an even number of
+elements across the width only the half 0 <= Y <= W/2 is modelled (u_y = 0 on Y = W/2, forces
+doubled); the result equals the full model's.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from solver.case import BilayerCase, MeshSpec
+from solver.fem.assembly import Region
+from solver.fem.constraints import Dirichlet, constant
+from solver.fem.newton import Report, Stage
+from solver.problems.common import ProblemSetup, box_mesh, newton_options, reaction
+
+DEFAULT_MESH = MeshSpec(elements_length=30, elements_width=2, elements_per_layer=1, order=2, grading=1.0)
+
+
+def default_mesh(case: BilayerCase) -> MeshSpec:
+    return DEFAULT_MESH
+
+
+def build(case: BilayerCase, symmetric: bool | None = None) -> ProblemSetup:
+    g, ld = case.geometry, case.loading
+    ms = case.mesh or default_mesh(case)
+    L, W, tp, ta = g.length_mm, g.width_mm, g.passive_thickness_mm, g.active_thickness_mm
+    if symmetric is None:
+        symmetric = ms.elements_width % 2 == 0
+    if symmetric and ms.elements_width % 2:
+        raise ValueError("the symmetric half model needs an even mesh.elements_width")
+    ny = ms.elements_width // 2 if symmetric else ms.elements_width
+    width = W / 2 if symmetric else W
+    n = ms.elements_per_layer
+    mesh = box_mesh(L, width, [("passive", tp, n), ("active", ta, n)], ms.elements_length, ny,
+                    ms.order, ms.grading)
+    active, passive = case.active.build(), case.passive.build()
+    field = np.array([0.0, 0.0, ld.voltage_V / ta])
+    regions = {
+        "passive": Region(mesh.regions["passive"], passive, np.zeros(3)),
+        "active": Region(mesh.regions["active"], active, field),
+    }
+    clamp = mesh.nodes_where(lambda x, y, z: np.isclose(x, 0.0))
+    tip_face = mesh.nodes_where(lambda x, y, z: np.isclose(x, L))
+    tip = mesh.node_at((L, W / 2, tp))
+    bcs = [Dirichlet(clamp, c, constant(0.0), "clamp") for c in range(3)]
+    if symmetric:
+        mirror = mesh.nodes_where(lambda x, y, z: np.isclose(y, W / 2))
+        bcs.append(Dirichlet(mirror, 1, constant(0.0), "symmetry"))
+    blocked = ld.tip == "blocked"
+    if blocked:
+        bcs.append(Dirichlet(tip_face, 2, constant(0.0), "blocked tip"))
+    factor = 2.0 if symmetric else 1.0
+    stage = Stage(
+        name="voltage",
+        n_reports=ld.increments,
+        dirichlet=bcs,
+        field_scale=lambda lam: lam,
+        values=lambda lam: {"voltage_V": lam * ld.voltage_V},
+    )
+
+    def step_values(rep: Report) -> dict:
+        out = {
+            "voltage_V": rep.values["voltage_V"],
+            "tip_ux_mm": float(rep.u[tip, 0]),
+            "tip_uz_mm": float(rep.u[tip, 2]),
+        }
+        if blocked:
+            out["blocking_force_N"] = abs(factor * reaction(rep, tip_face, 2))
+        out["clamp_force_z_N"] = factor * reaction(rep, clamp, 2)
+        return out
+
+    prov = {
+        "symmetry": "half model 0 <= Y <= W/2 with u_y = 0 on Y = W/2 (exact for a +-theta pair)"
+        if symmetric
+        else "full width",
+        "mesh": ms.model_dump(),
+    }
+    return ProblemSetup(mesh, regions, [stage], newton_options(case.solver), step_values, prov)

@@ -1,0 +1,66 @@
+"""What every actuator problem hands to the runner: mesh, regions, stages, step reporting."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from solver.fem.assembly import Region
+from solver.fem.mesh import Mesh, graded_coordinates, layered_box
+from solver.fem.newton import NewtonOptions, Report, Stage
+
+
+@dataclass
+class ProblemSetup:
+    mesh: Mesh
+    regions: dict[str, Region]
+    stages: list
+    options: NewtonOptions
+    step_values: Callable[[Report], dict]  # one result row per reported load level
+    provenance: dict = field(default_factory=dict)
+
+
+def newton_options(spec) -> NewtonOptions:
+    """NewtonOptions from a case's [solver] section."""
+    return NewtonOptions(
+        rtol=spec.rtol,
+        max_iterations=spec.max_iterations,
+        min_increment=spec.min_increment_fraction,
+        max_substeps=spec.max_substeps,
+    )
+
+
+CELL_TYPES = {2: "hexahedron20", 27: "hexahedron27"}
+
+
+def box_mesh(
+    length: float,
+    width: float,
+    layers: list[tuple[str, float, int]],
+    n_length: int,
+    n_width: int,
+    order: int,
+    grading: float,
+    y0: float = 0.0,
+) -> Mesh:
+    """Layered box [0, length] x [y0, y0 + width] x stacked layers (name, thickness, elements)."""
+    z, zs = 0.0, []
+    for name, t, n in layers:
+        zs.append((name, np.linspace(z, z + t, n + 1)))
+        z += t
+    return layered_box(
+        graded_coordinates(length, n_length, grading),
+        y0 + np.linspace(0.0, width, n_width + 1),
+        zs,
+        CELL_TYPES[order],
+    )
+
+
+def reaction(report: Report, nodes: np.ndarray, component: int) -> float:
+    """Total reaction force (N) on a node set in one component: the internal force there."""
+    return float(report.internal_force.reshape(-1, 3)[nodes, component].sum())
+
+
+__all__ = ["ProblemSetup", "Stage", "box_mesh", "newton_options", "reaction"]
