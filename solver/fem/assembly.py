@@ -2,7 +2,8 @@
 
 Vectorized over elements x quadrature points; element geometry (dN/dX, dV) and the sparse
 pattern are computed once per mesh. The material law enters only through
-``FiberDE.pk2_and_tangent`` (and ``energy``). Displacements ``u`` are (n_nodes, 3) in mm, forces in N.
+``FiberDE.pk2_and_tangent`` (and ``energy``). Displacements ``u`` are (n_nodes, 3) in mm,
+forces in N.
 """
 
 from __future__ import annotations
@@ -155,7 +156,10 @@ class SparsePattern:
         rows = red[edof][:, :, None]
         cols = red[edof][:, None, :]
         valid = ((rows >= 0) & (cols >= 0)).ravel()
-        key = (np.broadcast_to(rows, (ne, m, m)).ravel() * n_red + np.broadcast_to(cols, (ne, m, m)).ravel())[valid]
+        key = (
+            np.broadcast_to(rows, (ne, m, m)).ravel() * n_red
+            + np.broadcast_to(cols, (ne, m, m)).ravel()
+        )[valid]
         uniq, inv = np.unique(key, return_inverse=True)
         self.valid = valid
         self.inverse = inv

@@ -1,4 +1,4 @@
-"""Boundary conditions: prescribed displacements and rigid ties, and the reduced unknowns they leave.
+"""Boundary conditions: prescribed displacements, rigid ties, and the reduced unknowns left.
 
 Values are functions of the stage load factor lam in [0, 1]. A ``Dirichlet`` prescribes one
 displacement component (mm) on a node set; a ``Tie`` makes every node of a set share one

@@ -13,10 +13,32 @@ from functools import cached_property
 import numpy as np
 
 _HEX8 = np.array(
-    [[-1, -1, -1], [1, -1, -1], [1, 1, -1], [-1, 1, -1], [-1, -1, 1], [1, -1, 1], [1, 1, 1], [-1, 1, 1]],
+    [
+        [-1, -1, -1],
+        [1, -1, -1],
+        [1, 1, -1],
+        [-1, 1, -1],
+        [-1, -1, 1],
+        [1, -1, 1],
+        [1, 1, 1],
+        [-1, 1, 1],
+    ],
     dtype=float,
 )
-_HEX_EDGES = [(0, 1), (1, 2), (2, 3), (3, 0), (4, 5), (5, 6), (6, 7), (7, 4), (0, 4), (1, 5), (2, 6), (3, 7)]
+_HEX_EDGES = [
+    (0, 1),
+    (1, 2),
+    (2, 3),
+    (3, 0),
+    (4, 5),
+    (5, 6),
+    (6, 7),
+    (7, 4),
+    (0, 4),
+    (1, 5),
+    (2, 6),
+    (3, 7),
+]
 _HEX20 = np.vstack([_HEX8, [(_HEX8[a] + _HEX8[b]) / 2 for a, b in _HEX_EDGES]])
 _HEX27 = np.vstack(
     [_HEX20, [[-1, 0, 0], [1, 0, 0], [0, -1, 0], [0, 1, 0], [0, 0, -1], [0, 0, 1], [0, 0, 0]]]
@@ -42,7 +64,7 @@ def _lagrange_1d(xi: np.ndarray, node: float):
 
 @dataclass(frozen=True)
 class Element:
-    """A reference element: meshio cell type, reference nodes (n_nodes, 3), default quadrature order."""
+    """Reference element: meshio cell type, reference nodes (n_nodes, 3), quadrature order."""
 
     cell_type: str
     ref_nodes: np.ndarray
@@ -119,5 +141,5 @@ def element_for(cell_type: str) -> Element:
         return ELEMENTS[cell_type]
     except KeyError:
         raise ValueError(
-            f"cell type {cell_type!r} is not supported by the solver (use one of {sorted(ELEMENTS)})"
+            f"cell type {cell_type!r} is not supported (use one of {sorted(ELEMENTS)})"
         ) from None

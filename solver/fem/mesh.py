@@ -97,9 +97,7 @@ def layered_box(
         keep = np.ones(shape, bool)
     node_id = -np.ones(shape, dtype=np.int64)
     node_id[keep] = np.arange(int(keep.sum()))
-    points = np.stack(
-        [lines[0][I[keep]], lines[1][J[keep]], lines[2][K[keep]]], axis=-1
-    )
+    points = np.stack([lines[0][I[keep]], lines[1][J[keep]], lines[2][K[keep]]], axis=-1)
     ne = [len(e) - 1 for e in edges]
     ei, ej, ek = np.meshgrid(*[np.arange(n) for n in ne], indexing="ij")
     ei, ej, ek = ei.ravel(), ej.ravel(), ek.ravel()

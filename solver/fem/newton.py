@@ -49,6 +49,7 @@ class NewtonOptions:
     cut: float = 0.25
     easy_iterations: int = 5
     line_search_steps: int = 4
+    chord: bool = True  # one chord correction per Newton step
     linear_solver: str | None = None
 
 
@@ -97,7 +98,7 @@ def solve(
 ) -> SolveResult:
     """Run the stages in order. A stage may be given as a function of the reports so far."""
     opt = options or NewtonOptions()
-    lin_name, lin_solve = make_linear_solver(opt.linear_solver)
+    lin_name, lin_factor = make_linear_solver(opt.linear_solver)
     ndof = assembler.ndof
     u = np.zeros(ndof)
     reports: list[Report] = []
@@ -127,6 +128,42 @@ def solve(
             dm.prescribed_values(uf, lam_)
             return uf
 
+        def newton_step(q_, dq, lam_, scale, f_ext, nr, lu, dm=dm):
+            """Full Newton step plus one chord correction with the same factorization.
+
+            The linearised rotations of a thin strip leave a second-order residual (mostly
+            volumetric) after each step; one extra back-substitution removes most of it. The
+            step is halved while it inverts an element or gives a non-finite residual.
+            """
+            alpha = 1.0
+            for _ls in range(opt.line_search_steps + 1):
+                q_try = q_ + alpha * dq
+                uf_try = state(q_try, lam_)
+                try:
+                    r_t, _, _ = assemble(uf_try, scale, tangent=False)
+                    rr_t = dm.reduce(r_t) - f_ext
+                    if np.isfinite(rr_t).all():
+                        break
+                except NonPositiveJacobian:
+                    pass
+                alpha *= 0.5
+            else:
+                return None
+            if opt.chord:
+                t = time.perf_counter()
+                q_c = q_try + lu(-rr_t)
+                timings["linear_solve_s"] += time.perf_counter() - t
+                try:
+                    uf_c = state(q_c, lam_)
+                    r_c, ra_c, K_c = assemble(uf_c, scale)
+                    rr_c = dm.reduce(r_c) - f_ext
+                    if np.isfinite(rr_c).all() and np.linalg.norm(rr_c) < np.linalg.norm(rr_t):
+                        return q_c, uf_c, r_c, ra_c, K_c, rr_c
+                except NonPositiveJacobian:
+                    pass
+            r_t, ra_t, K_t = assemble(uf_try, scale)
+            return q_try, uf_try, r_t, ra_t, K_t, rr_t
+
         def newton(q_start, lam_, stage=stage, dm=dm, pattern=pattern):
             """Returns (ok, q, iterations, u_full, r_full, reason)."""
             scale = stage.field_scale(lam_)
@@ -144,38 +181,39 @@ def solve(
                 fref = max(float(np.linalg.norm(dm.reduce(r_abs))), float(np.linalg.norm(f_ext)))
                 nr = float(np.linalg.norm(rr))
                 history.append(
-                    dict(stage=stage.name, lam=lam_, iteration=it - 1, residual_norm=nr, reference=fref)
+                    dict(
+                        stage=stage.name,
+                        lam=lam_,
+                        iteration=it - 1,
+                        residual_norm=nr,
+                        reference=fref,
+                    )
                 )
-                log.debug("%s lam=%.6g it=%d |r|=%.3e (ref %.3e)", stage.name, lam_, it - 1, nr, fref)
+                log.debug(
+                    "%s lam=%.6g it=%d |r|=%.3e (ref %.3e)", stage.name, lam_, it - 1, nr, fref
+                )
                 if not np.isfinite(nr):
                     return False, q_, it, uf, r, "non-finite residual"
                 if nr <= opt.rtol * fref or nr == 0.0:
                     return True, q_, it - 1, uf, r, ""
                 t = time.perf_counter()
-                K = pattern.matrix(Ke)
-                dq = lin_solve(K, -rr)
+                lu = lin_factor(pattern.matrix(Ke))
+                dq = lu(-rr)
                 timings["linear_solve_s"] += time.perf_counter() - t
                 if not np.all(np.isfinite(dq)):
                     return False, q_, it, uf, r, "singular tangent"
-                # safeguard: halve the step while it inverts an element or gives a non-finite
-                # residual (a residual- or energy-based line search slows Newton down here: the
-                # linearised rotations of a thin strip raise |r| for one iteration, then it drops)
-                alpha = 1.0
-                for _ls in range(opt.line_search_steps + 1):
-                    q_try = q_ + alpha * dq
-                    uf_try = state(q_try, lam_)
-                    try:
-                        r_t, r_abs_t, Ke_t = assemble(uf_try, scale)
-                        rr_t = dm.reduce(r_t) - f_ext
-                        if np.isfinite(rr_t).all():
-                            break
-                    except NonPositiveJacobian:
-                        pass
-                    alpha *= 0.5
-                else:
+                step = newton_step(q_, dq, lam_, scale, f_ext, nr, lu)
+                if step is None:
                     return False, q_, it, uf, r, "no admissible Newton step (det F <= 0)"
-                q_, uf, r, r_abs, Ke, rr = q_try, uf_try, r_t, r_abs_t, Ke_t, rr_t
-            return False, q_, opt.max_iterations, uf, r, f"no convergence in {opt.max_iterations} iterations"
+                q_, uf, r, r_abs, Ke, rr = step
+            return (
+                False,
+                q_,
+                opt.max_iterations,
+                uf,
+                r,
+                f"no convergence in {opt.max_iterations} iterations",
+            )
 
         lam = 0.0
         base = 1.0 / stage.n_reports
@@ -192,7 +230,10 @@ def solve(
                         "failed",
                         f"more than {opt.max_substeps} increments in stage {stage.name!r} "
                         f"(stopped at load factor {lam:.4g})",
-                        reports, history, lin_name, timings,
+                        reports,
+                        history,
+                        lin_name,
+                        timings,
                     )
                 lam_try = min(lam + dlam, target)
                 if target - lam_try < 1e-3 * base:
@@ -213,7 +254,13 @@ def solve(
                         dlam = min(dlam * opt.grow, base)
                 else:
                     dlam *= opt.cut
-                    log.info("%s: lam %.6g failed (%s); increment cut to %.3g", stage.name, lam_try, why, dlam)
+                    log.info(
+                        "%s: lam %.6g failed (%s); increment cut to %.3g",
+                        stage.name,
+                        lam_try,
+                        why,
+                        dlam,
+                    )
                     if dlam < opt.min_increment:
                         vals = stage.values(lam)
                         where = ", ".join(f"{k_}={v:.6g}" for k_, v in vals.items())
@@ -221,7 +268,10 @@ def solve(
                             "limit_point",
                             f"no equilibrium beyond load factor {lam:.6g} of stage {stage.name!r}"
                             f" ({where}): the increment fell below {opt.min_increment:g} ({why})",
-                            reports, history, lin_name, timings,
+                            reports,
+                            history,
+                            lin_name,
+                            timings,
                         )
             uf = state(q, lam)
             r_full, _, _ = assemble(uf, stage.field_scale(lam), tangent=False)

@@ -19,7 +19,9 @@ from solver.fem.constraints import Dirichlet, constant
 from solver.fem.newton import Report, Stage
 from solver.problems.common import ProblemSetup, box_mesh, newton_options, reaction
 
-DEFAULT_MESH = MeshSpec(elements_length=30, elements_width=2, elements_per_layer=1, order=2, grading=1.0)
+DEFAULT_MESH = MeshSpec(
+    elements_length=30, elements_width=2, elements_per_layer=1, order=2, grading=1.0
+)
 
 
 def default_mesh(case: BilayerCase) -> MeshSpec:
@@ -37,8 +39,15 @@ def build(case: BilayerCase, symmetric: bool | None = None) -> ProblemSetup:
     ny = ms.elements_width // 2 if symmetric else ms.elements_width
     width = W / 2 if symmetric else W
     n = ms.elements_per_layer
-    mesh = box_mesh(L, width, [("passive", tp, n), ("active", ta, n)], ms.elements_length, ny,
-                    ms.order, ms.grading)
+    mesh = box_mesh(
+        L,
+        width,
+        [("passive", tp, n), ("active", ta, n)],
+        ms.elements_length,
+        ny,
+        ms.order,
+        ms.grading,
+    )
     active, passive = case.active.build(), case.passive.build()
     field = np.array([0.0, 0.0, ld.voltage_V / ta])
     regions = {

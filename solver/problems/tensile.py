@@ -1,0 +1,113 @@
+"""Tensile test of a fibre-reinforced strip (BENCHMARKS B4, paper Sec. 4.1).
+
+Strip L (X) x W (Y) x T (Z) with fibres at +-theta in the X-Y plane; both ends clamped
+(X = 0 fixed, X = L moved by (stretch - 1) L with u_y = u_z = 0). Steps report the gauge
+stretch of the middle third, the nominal stress (force / (W T)) and the force, beside the
+exact homogeneous uniaxial stress at the same gauge stretch. The strip is mirror-symmetric
+about Y = W/2 and Z = T/2 (a +-theta pair maps onto itself): with even counts a quarter is
+modelled.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from solver.case import MeshSpec, TensileCase
+from solver.fem.assembly import Region
+from solver.fem.constraints import Dirichlet, constant, ramp
+from solver.fem.newton import Report, Stage
+from solver.problems.common import ProblemSetup, box_mesh, newton_options, reaction
+
+DEFAULT_MESH = MeshSpec(
+    elements_length=24, elements_width=4, elements_per_layer=2, order=2, grading=0.5
+)
+
+
+def default_mesh(case: TensileCase) -> MeshSpec:
+    return DEFAULT_MESH
+
+
+def build(case: TensileCase) -> ProblemSetup:
+    g, ld = case.geometry, case.loading
+    ms = case.mesh or default_mesh(case)
+    L, W, T = g.length_mm, g.width_mm, g.thickness_mm
+    sym = ms.elements_width % 2 == 0 and ms.elements_per_layer % 2 == 0
+    f = 2 if sym else 1
+    # the gauge planes X = L/3 and 2L/3 must be element boundaries: three equal blocks in X
+    n3 = max(1, ms.elements_length // 3)
+    mesh = box_mesh(
+        L,
+        W / f,
+        [("strip", T / f, ms.elements_per_layer // f)],
+        3 * n3,
+        ms.elements_width // f,
+        ms.order,
+        0.0,
+    )
+    xs = np.concatenate(
+        [
+            _graded(0.0, L / 3, n3, ms.grading, towards="start"),
+            np.linspace(L / 3, 2 * L / 3, n3 + 1)[1:],
+            _graded(2 * L / 3, L, n3, ms.grading, towards="end")[1:],
+        ]
+    )
+    mesh = _remap_x(mesh, 3 * n3, xs, L)
+    mat = case.material.build()
+    regions = {"strip": Region(mesh.regions["strip"], mat, np.zeros(3))}
+    left = mesh.nodes_where(lambda x, y, z: np.isclose(x, 0.0))
+    right = mesh.nodes_where(lambda x, y, z: np.isclose(x, L))
+    g1 = mesh.nodes_where(lambda x, y, z: np.isclose(x, L / 3))
+    g2 = mesh.nodes_where(lambda x, y, z: np.isclose(x, 2 * L / 3))
+    bcs = [Dirichlet(left, c, constant(0.0), "fixed end") for c in range(3)]
+    bcs += [
+        Dirichlet(right, 0, ramp(0.0, (ld.stretch - 1.0) * L), "pulled end x"),
+        Dirichlet(right, 1, constant(0.0), "pulled end y"),
+        Dirichlet(right, 2, constant(0.0), "pulled end z"),
+    ]
+    if sym:
+        bcs.append(
+            Dirichlet(mesh.nodes_where(lambda x, y, z: np.isclose(y, W / 2)), 1, constant(0.0))
+        )
+        bcs.append(
+            Dirichlet(mesh.nodes_where(lambda x, y, z: np.isclose(z, T / 2)), 2, constant(0.0))
+        )
+    factor = 4.0 if sym else 1.0
+    stage = Stage(
+        name="stretch",
+        n_reports=ld.increments,
+        dirichlet=bcs,
+        values=lambda lam: {"end_stretch": 1.0 + lam * (ld.stretch - 1.0)},
+    )
+
+    def step_values(rep: Report) -> dict:
+        gauge = 1.0 + (rep.u[g2, 0].mean() - rep.u[g1, 0].mean()) / (L / 3)
+        force = factor * reaction(rep, right, 0)
+        from solver.homogeneous import uniaxial
+
+        return {
+            "stretch": float(gauge),
+            "end_stretch": rep.values["end_stretch"],
+            "force_N": force,
+            "nominal_stress_MPa": force / (W * T),
+            "homogeneous_stress_MPa": float(uniaxial(mat, [gauge]).nominal_stress[0]),
+        }
+
+    prov = {
+        "symmetry": "quarter model Y <= W/2, Z <= T/2 (mirror planes)" if sym else "full strip",
+        "mesh": ms.model_dump(),
+    }
+    return ProblemSetup(mesh, regions, [stage], newton_options(case.solver), step_values, prov)
+
+
+def _graded(a: float, b: float, n: int, grading: float, towards: str) -> np.ndarray:
+    """n + 1 points on [a, b] clustered (half-cosine) towards one end by ``grading`` in [0, 1]."""
+    s = np.linspace(0.0, 1.0, n + 1)
+    c = np.sin(0.5 * np.pi * s) if towards == "end" else 1.0 - np.cos(0.5 * np.pi * s)
+    return a + (b - a) * ((1 - grading) * s + grading * c)
+
+
+def _remap_x(mesh, n: int, xs: np.ndarray, L: float):
+    """Move the element boundaries of a uniform X-grid (n elements on [0, L]) to ``xs``."""
+    u = np.linspace(0.0, L, n + 1)
+    mesh.points[:, 0] = np.interp(mesh.points[:, 0], u, xs)
+    return mesh

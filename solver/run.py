@@ -1,0 +1,156 @@
+"""Run one case end to end: validate, build the problem, solve, report, write fields.
+
+``solve_case`` returns the result JSON of the public contract (DESIGN.md 1.3)::
+
+    {"status": "completed" | "limit_point" | "failed", "message": str, "case": {...},
+     "steps": [{...per reported load level...}], "provenance": {...}}
+
+A limit point or a failure keeps every converged step.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+import traceback
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from solver import __version__
+from solver.case import parse_case
+from solver.fem.assembly import Assembler
+from solver.fem.newton import Cancelled, Report, solve
+from solver.problems import bilayer, pure_shear, tensile
+
+log = logging.getLogger("frde.run")
+
+PROBLEMS = {"bilayer": bilayer, "pure_shear": pure_shear, "tensile": tensile}
+
+__all__ = ["Cancelled", "resolve_case", "solve_case", "PROBLEMS"]
+
+
+def resolve_case(case: Any):
+    """The validated case with every default filled in (the mesh included): hash this one."""
+    case = parse_case(case)
+    if case.mesh is None:
+        case = case.model_copy(update={"mesh": PROBLEMS[case.problem].default_mesh(case)})
+    return case
+
+
+def solve_case(
+    case: Any,
+    *,
+    fields_path: str | Path | None = None,
+    progress: Callable[[dict], None] | None = None,
+    should_stop: Callable[[], bool] | None = None,
+) -> dict:
+    """Solve one case (a dict or a parsed case model) and return the result dict.
+
+    ``fields_path``: write the HDF5 fields there (with an .xdmf sidecar), temp-then-rename.
+    ``progress``: called with {"fraction", "step", "newton_iterations", load values} per step.
+    ``should_stop``: polled between Newton iterations; True raises ``Cancelled``.
+    """
+    t0 = time.perf_counter()
+    case = resolve_case(case)
+    setup = PROBLEMS[case.problem].build(case)
+    assembler = Assembler(setup.mesh, setup.regions)
+    total_reports = sum(
+        s.n_reports if hasattr(s, "n_reports") else getattr(s, "expected_reports", 1)
+        for s in setup.stages
+    )
+    steps: list[dict] = []
+    kept: list[tuple[Report, dict]] = []
+    n_done = 0
+
+    def on_report(rep: Report) -> None:
+        nonlocal n_done
+        n_done += 1
+        row = setup.step_values(rep)
+        if row is None:
+            return
+        row = {**row, "newton_iterations": rep.newton_iterations}
+        steps.append(row)
+        kept.append((rep, row))
+        if progress is not None:
+            progress(
+                {"fraction": min(1.0, n_done / max(total_reports, 1)), "step": len(steps), **row}
+            )
+
+    status, message = "completed", ""
+    timings: dict = {}
+    history: list[dict] = []
+    lin = ""
+    try:
+        res = solve(assembler, setup.stages, setup.options, on_report, should_stop)
+        status, message, history, lin, timings = (
+            res.status,
+            res.message,
+            res.history,
+            res.linear_solver,
+            res.timings,
+        )
+    except Cancelled:
+        raise
+    except Exception as exc:  # a bug or an unforeseen numerical failure: keep what converged
+        log.error("solve failed: %s", traceback.format_exc())
+        status, message = "failed", f"{type(exc).__name__}: {exc}"
+    if status == "completed" and not steps:
+        status, message = "failed", "no step converged"
+
+    wall = time.perf_counter() - t0
+    prov = {
+        "version": __version__,
+        "problem": case.problem,
+        "mesh": {
+            **setup.provenance.get("mesh", {}),
+            "cell_type": setup.mesh.cell_type,
+            "nodes": setup.mesh.n_nodes,
+            "elements": setup.mesh.n_elements,
+        },
+        "dofs": assembler.ndof,
+        "wall_s": round(wall, 3),
+        "newton_iterations": len([h for h in history if h["iteration"] > 0]),
+        "linear_solver": lin,
+        "timings_s": {k: round(v, 3) for k, v in timings.items()},
+        **{k: v for k, v in setup.provenance.items() if k != "mesh"},
+    }
+    result = {
+        "status": status,
+        "message": message,
+        "case": case.model_dump(mode="json"),
+        "steps": steps,
+        "provenance": prov,
+    }
+    if fields_path is not None:
+        _write_fields(Path(fields_path), assembler, kept, history, result)
+    return result
+
+
+def _write_fields(path: Path, assembler: Assembler, kept, history, result) -> None:
+    from solver.fem.io import write_results
+
+    mesh = assembler.mesh
+    n = len(kept)
+    J = np.zeros((n, mesh.n_elements))
+    sig = np.zeros((n, mesh.n_elements, 3, 3))
+    for i, (rep, _row) in enumerate(kept):
+        J[i], sig[i] = assembler.element_fields(rep.u, rep.field_scale)
+    keys = sorted({k for _, row in kept for k, v in row.items() if isinstance(v, int | float)})
+    step_values = {k: np.array([float(row.get(k, np.nan)) for _, row in kept]) for k in keys}
+    step_values["load_factor"] = np.array([rep.lam for rep, _ in kept])
+    write_results(
+        path,
+        mesh,
+        displacement_mm=np.array([rep.u for rep, _ in kept]).reshape(n, mesh.n_nodes, 3),
+        step_values=step_values,
+        element_fields={"J": J, "cauchy_MPa": sig},
+        attrs={
+            "case": result["case"],
+            "provenance": result["provenance"],
+            "status": result["status"],
+        },
+        newton_history=history,
+    )
