@@ -1,0 +1,195 @@
+"""Import and export of volume meshes through meshio.
+
+Any file meshio reads (``.vtu``, ``.vtk``, ``.xdmf``, ``.msh``, ``.inp``, ``.med``, ...) becomes a
+:class:`solver.fem.mesh.Mesh` with one volume cell type out of ``SUPPORTED_CELL_TYPES``. meshio
+already stores every cell type in VTK node order (its gmsh, Abaqus, ... readers permute), so the
+connectivity is taken as is.
+
+Cell blocks:
+    All blocks of the volume cell type are concatenated (gmsh writes one block per volume
+    entity). Lower-dimensional blocks (faces, edges, vertices) are dropped. More than one volume
+    cell type, or an unsupported one, is a ValueError that names the types. All points are kept
+    (also those only used by dropped blocks), so the point numbering never changes.
+
+Regions (element index arrays), read in this order of precedence:
+    1. cell data ``"region:<name>"`` (nonzero = element in region ``<name>``): what
+       :func:`write_mesh` writes; it keeps names in every format and allows overlapping regions;
+    2. meshio ``cell_sets`` (e.g. from Abaqus, MED or gmsh 4 files), restricted to volume cells;
+    3. integer cell data ``"gmsh:physical"``, then ``"region"``: one region per distinct tag, named
+       by ``field_data`` (``{name: [tag, 3]}``, gmsh's PhysicalNames) or ``"<key>_<tag>"``
+       otherwise; ``"gmsh:physical"`` tag 0 (no physical group) makes no region.
+    On writing, each region becomes ``"region:<name>"`` (int32 0/1) and, when the regions are
+    disjoint, also an integer ``"region"`` array (tag = 1 + index of the name in sorted order,
+    0 = in no region) for viewers such as ParaView. Gmsh files (``.msh``) get
+    ``"gmsh:physical"``/``"gmsh:geometrical"`` tags and PhysicalNames instead, and the
+    ``"region:<name>"`` arrays (as ElementData) only when the regions overlap; those files are
+    then binary, because meshio 5.3 writes unreadable ASCII ElementData under NumPy 2. Empty
+    regions do not survive a gmsh file with disjoint regions.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import meshio
+import numpy as np
+
+from solver.fem.mesh import Mesh
+
+SUPPORTED_CELL_TYPES = ("hexahedron", "hexahedron20", "hexahedron27", "tetra", "tetra10")
+NODES_PER_CELL = {"hexahedron": 8, "hexahedron20": 20, "hexahedron27": 27, "tetra": 4,
+                  "tetra10": 10}
+# meshio volume types we can recognise but do not support
+_OTHER_VOLUME_TYPES = {
+    "wedge", "wedge12", "wedge15", "wedge18", "pyramid", "pyramid13", "pyramid14",
+    "hexahedron24", "hexahedron64", "hexahedron125", "tetra20", "tetra35", "tetra56",
+    "polyhedron", "VTK_LAGRANGE_HEXAHEDRON", "VTK_LAGRANGE_TETRAHEDRON", "VTK_LAGRANGE_WEDGE",
+}
+REGION_PREFIX = "region:"
+
+
+def _is_volume(cell_type: str) -> bool:
+    return (cell_type in SUPPORTED_CELL_TYPES or cell_type in _OTHER_VOLUME_TYPES
+            or cell_type.startswith(("hexahedron", "tetra", "wedge", "pyramid", "polyhedron")))
+
+
+def from_meshio(m: meshio.Mesh) -> Mesh:
+    """Convert a meshio mesh to a :class:`Mesh` (see the module docstring for the rules).
+
+    Returns points (n, 3) float64 in mm, cells (ne, nn) int64 in VTK order, regions as sorted
+    int64 element-index arrays.
+    """
+    points = np.asarray(m.points, dtype=float)
+    if points.ndim != 2 or points.shape[1] != 3:
+        raise ValueError(f"expected 3D points of shape (n, 3), got shape {points.shape}")
+
+    volume = [(i, b) for i, b in enumerate(m.cells) if _is_volume(b.type)]
+    types = sorted({b.type for _, b in volume})
+    if not volume:
+        found = sorted({b.type for b in m.cells}) or ["no cells"]
+        raise ValueError(f"no volume cells in the mesh (found {', '.join(found)}); "
+                         f"supported: {', '.join(SUPPORTED_CELL_TYPES)}")
+    if len(types) > 1:
+        raise ValueError(f"mixed volume cell types {types}: a Mesh holds a single cell type "
+                         f"(one of {', '.join(SUPPORTED_CELL_TYPES)})")
+    cell_type = types[0]
+    if cell_type not in SUPPORTED_CELL_TYPES:
+        raise ValueError(f"unsupported volume cell type {cell_type!r}; "
+                         f"supported: {', '.join(SUPPORTED_CELL_TYPES)}")
+    blocks = [i for i, _ in volume]
+    cells = np.concatenate([np.asarray(m.cells[i].data, dtype=np.int64) for i in blocks])
+    if cells.shape[1] != NODES_PER_CELL[cell_type]:
+        raise ValueError(f"{cell_type} cells have {cells.shape[1]} nodes, "
+                         f"expected {NODES_PER_CELL[cell_type]}")
+    if cells.size and (cells.min() < 0 or cells.max() >= len(points)):
+        raise ValueError(f"cell connectivity refers to nodes outside 0..{len(points) - 1}")
+    return Mesh(points=points, cells=cells, cell_type=cell_type,
+                regions=_read_regions(m, blocks))
+
+
+def _block_data(m: meshio.Mesh, key: str, blocks: list[int]) -> np.ndarray:
+    return np.concatenate([np.asarray(m.cell_data[key][i]).reshape(-1) for i in blocks])
+
+
+def _read_regions(m: meshio.Mesh, blocks: list[int]) -> dict[str, np.ndarray]:
+    """Regions of the volume blocks ``blocks`` (indices into ``m.cells``), by precedence."""
+    sizes = [len(m.cells[i].data) for i in blocks]
+    offsets = np.concatenate([[0], np.cumsum(sizes)])
+    own = sorted(k for k in m.cell_data if k.startswith(REGION_PREFIX))
+    if own:
+        return {k[len(REGION_PREFIX):]: np.flatnonzero(_block_data(m, k, blocks) != 0)
+                for k in own}
+    if m.cell_sets:
+        regions = {}
+        for name, per_block in m.cell_sets.items():
+            idx = [np.asarray(per_block[i], dtype=np.int64).reshape(-1) + offsets[j]
+                   for j, i in enumerate(blocks)
+                   if i < len(per_block) and per_block[i] is not None]
+            idx = np.unique(np.concatenate(idx)) if idx else np.zeros(0, np.int64)
+            if idx.size:
+                regions[name] = idx
+        if regions:
+            return regions
+    for key in ("gmsh:physical", "region"):
+        if key in m.cell_data:
+            tags = _block_data(m, key, blocks)
+            if not np.all(tags == np.round(tags)):
+                raise ValueError(f"cell data {key!r} must hold integer region tags")
+            tags = tags.astype(np.int64)
+            names = {int(v[0]): n for n, v in (m.field_data or {}).items()
+                     if np.size(v) >= 2 and int(np.ravel(v)[1]) == 3}
+            prefix = "physical" if key == "gmsh:physical" else "region"
+            return {names.get(int(t), f"{prefix}_{int(t)}"): np.flatnonzero(tags == t)
+                    for t in np.unique(tags) if not (key == "gmsh:physical" and t == 0)}
+    return {}
+
+
+def _region_tags(mesh: Mesh) -> tuple[np.ndarray, dict[str, int]] | None:
+    """Integer tag per element (0 = none) if the regions are disjoint, else None."""
+    tags = np.zeros(mesh.n_elements, dtype=np.int32)
+    names = {}
+    for k, name in enumerate(sorted(mesh.regions), start=1):
+        idx = np.asarray(mesh.regions[name], dtype=np.int64)
+        if np.any(tags[idx] != 0) or len(np.unique(idx)) != len(idx):
+            return None
+        tags[idx] = k
+        names[name] = k
+    return tags, names
+
+
+def to_meshio(mesh: Mesh, *, gmsh_tags: bool = False) -> meshio.Mesh:
+    """Convert a :class:`Mesh` to a meshio mesh with regions as cell data.
+
+    ``gmsh_tags``: write the disjoint-region tags as ``"gmsh:physical"``/``"gmsh:geometrical"``
+    with PhysicalNames in ``field_data`` (for ``.msh``) instead of ``"region"``.
+    """
+    if mesh.cell_type not in SUPPORTED_CELL_TYPES:
+        raise ValueError(f"unsupported cell type {mesh.cell_type!r}; "
+                         f"supported: {', '.join(SUPPORTED_CELL_TYPES)}")
+    cells = np.asarray(mesh.cells, dtype=np.int64)
+    for name in mesh.regions:
+        if not name or any(c in name for c in "\"\n"):
+            raise ValueError(f"region name {name!r} cannot be stored as cell data")
+    tagged = _region_tags(mesh) if mesh.regions else None
+    cell_data: dict[str, list[np.ndarray]] = {}
+    if not (gmsh_tags and tagged is not None):  # gmsh: tags alone suffice for disjoint regions
+        for name, idx in mesh.regions.items():
+            flag = np.zeros(len(cells), dtype=np.int32)
+            flag[np.asarray(idx, dtype=np.int64)] = 1
+            cell_data[REGION_PREFIX + name] = [flag]
+    tags, names = tagged if tagged is not None else (np.zeros(len(cells), np.int32), {})
+    field_data = {}
+    if gmsh_tags:
+        cell_data["gmsh:physical"] = [tags]
+        cell_data["gmsh:geometrical"] = [tags.copy()]
+        field_data = {n: np.array([t, 3]) for n, t in names.items()}
+    elif tagged is not None:
+        cell_data["region"] = [tags]
+    return meshio.Mesh(np.asarray(mesh.points, dtype=float), [(mesh.cell_type, cells)],
+                       cell_data=cell_data, field_data=field_data)
+
+
+def read_mesh(path: str | os.PathLike, file_format: str | None = None) -> Mesh:
+    """Read any meshio-readable volume mesh file into a :class:`Mesh`."""
+    return from_meshio(meshio.read(path, file_format=file_format))
+
+
+def write_mesh(path: str | os.PathLike, mesh: Mesh, file_format: str | None = None,
+               **kwargs) -> None:
+    """Write ``mesh`` with meshio (format from the suffix or ``file_format``).
+
+    ``.msh`` files default to gmsh 2.2 with gmsh physical tags, ASCII unless the regions
+    overlap (see the module docstring); other keyword arguments go to ``meshio.write``.
+    """
+    path = Path(path)
+    gmsh = (file_format or "").startswith("gmsh") or (file_format is None
+                                                       and path.suffix == ".msh")
+    if gmsh:
+        file_format = file_format or "gmsh22"
+        overlapping = bool(mesh.regions) and _region_tags(mesh) is None
+        kwargs.setdefault("binary", overlapping)
+        if overlapping and not kwargs["binary"]:
+            raise ValueError("overlapping regions in a gmsh file need binary=True (meshio 5.3 "
+                             "writes unreadable ASCII ElementData under NumPy 2)")
+    meshio.write(path, to_meshio(mesh, gmsh_tags=gmsh), file_format=file_format, **kwargs)

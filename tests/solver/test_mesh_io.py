@@ -1,0 +1,153 @@
+"""meshio import/export of volume meshes: round trips, node orders, regions, clear errors."""
+
+import meshio
+import numpy as np
+import pytest
+
+from solver.fem.mesh import Mesh
+from solver.fem.mesh_io import (
+    SUPPORTED_CELL_TYPES,
+    from_meshio,
+    read_mesh,
+    to_meshio,
+    write_mesh,
+)
+from tests.solver.small_meshes import box_mesh
+
+FORMATS = [".vtu", ".xdmf", ".msh"]
+
+# gmsh's documented node order (gmsh manual, "Node ordering"): mid-edge nodes as corner pairs,
+# mid-face nodes as corner quadruples; the independent truth for meshio's permutation and ours.
+GMSH_HIGHER = {
+    "hexahedron20": [(0, 1), (0, 3), (0, 4), (1, 2), (1, 5), (2, 3), (2, 6), (3, 7), (4, 5),
+                     (4, 7), (5, 6), (6, 7)],
+    "tetra10": [(0, 1), (1, 2), (0, 2), (0, 3), (2, 3), (1, 3)],
+}
+GMSH_HIGHER["hexahedron27"] = GMSH_HIGHER["hexahedron20"] + [
+    (0, 1, 2, 3), (0, 1, 5, 4), (0, 3, 7, 4), (1, 2, 6, 5), (2, 3, 7, 6), (4, 5, 6, 7),
+    (0, 1, 2, 3, 4, 5, 6, 7)]
+GMSH_TYPE = {4: "tetra", 5: "hexahedron", 11: "tetra10", 12: "hexahedron27",
+             17: "hexahedron20"}
+
+
+def assert_same_mesh(a: Mesh, b: Mesh):
+    assert b.cell_type == a.cell_type
+    assert b.points.dtype == np.float64 and b.cells.dtype == np.int64
+    np.testing.assert_array_equal(b.points, a.points)
+    np.testing.assert_array_equal(b.cells, a.cells)
+    assert sorted(b.regions) == sorted(a.regions)
+    for name in a.regions:
+        np.testing.assert_array_equal(b.regions[name], np.sort(a.regions[name]))
+
+
+@pytest.mark.parametrize("suffix", FORMATS)
+@pytest.mark.parametrize("cell_type", SUPPORTED_CELL_TYPES)
+def test_round_trip_is_exact(tmp_path, cell_type, suffix):
+    mesh = box_mesh(cell_type, jitter=0.3, seed=len(cell_type))
+    assert len(mesh.regions["top"]) and len(mesh.regions["bottom"])
+    path = tmp_path / f"m{suffix}"
+    write_mesh(path, mesh)
+    assert_same_mesh(mesh, read_mesh(path))
+
+
+@pytest.mark.parametrize("suffix", FORMATS)
+def test_overlapping_regions_survive(tmp_path, suffix):
+    mesh = box_mesh("hexahedron27", n=(3, 1, 2))
+    mesh.regions = {"all": np.arange(mesh.n_elements), "end": np.array([2, 5]),
+                    "left": np.array([0, 3])}
+    path = tmp_path / f"m{suffix}"
+    write_mesh(path, mesh)
+    assert_same_mesh(mesh, read_mesh(path))
+
+
+@pytest.mark.parametrize("cell_type", ["hexahedron20", "hexahedron27", "tetra10"])
+def test_generated_node_order_is_vtk_by_gmsh_geometry(tmp_path, cell_type):
+    """Our VTK-order cells, written by meshio as gmsh, sit where gmsh's manual puts its nodes."""
+    mesh = box_mesh(cell_type, n=(2, 2, 2), size=(1.0, 0.7, 0.3))
+    path = tmp_path / "m.msh"
+    write_mesh(path, mesh)
+    lines = path.read_text().splitlines()
+    i = lines.index("$Nodes")
+    nodes = {int(s[0]): np.array(s[1:4], float)
+             for s in (ln.split() for ln in lines[i + 2: i + 2 + int(lines[i + 1])])}
+    i = lines.index("$Elements")
+    checked = 0
+    for ln in lines[i + 2: i + 2 + int(lines[i + 1])]:
+        v = [int(t) for t in ln.split()]
+        etype, ntags = v[1], v[2]
+        assert GMSH_TYPE[etype] == cell_type
+        x = np.array([nodes[k] for k in v[3 + ntags:]])
+        nc = 8 if cell_type.startswith("hex") else 4
+        for k, corners in enumerate(GMSH_HIGHER[cell_type], start=nc):
+            np.testing.assert_allclose(x[k], x[list(corners)].mean(axis=0), atol=1e-12)
+        checked += 1
+    assert checked == mesh.n_elements
+
+
+def _hex_with_faces():
+    mesh = box_mesh("hexahedron", n=(2, 1, 1))
+    quads = mesh.cells[:, :4]
+    lines = mesh.cells[:, :2]
+    return mesh, quads, lines
+
+
+def test_lower_dimensional_blocks_dropped_and_physical_names_used():
+    mesh, quads, lines = _hex_with_faces()
+    half = len(mesh.cells) // 2
+    m = meshio.Mesh(
+        mesh.points,
+        [("quad", quads), ("hexahedron", mesh.cells[:half]), ("line", lines),
+         ("hexahedron", mesh.cells[half:])],
+        cell_data={"gmsh:physical": [np.full(len(quads), 7), np.array([1] * half),
+                                     np.full(len(lines), 9), np.array([2] * half)]},
+        field_data={"clamp": np.array([7, 2]), "active": np.array([1, 3])},
+    )
+    out = from_meshio(m)
+    assert out.cell_type == "hexahedron"
+    np.testing.assert_array_equal(out.cells, mesh.cells)
+    assert set(out.regions) == {"active", "physical_2"}
+    np.testing.assert_array_equal(out.regions["active"], np.arange(half))
+    np.testing.assert_array_equal(out.regions["physical_2"], np.arange(half, 2 * half))
+
+
+def test_cell_sets_and_region_array():
+    mesh, quads, _ = _hex_with_faces()
+    m = meshio.Mesh(mesh.points, [("quad", quads), ("hexahedron", mesh.cells)],
+                    cell_sets={"first": [np.array([0, 1]), np.array([0])],
+                               "faces_only": [np.array([0]), np.array([], dtype=int)]})
+    out = from_meshio(m)
+    assert set(out.regions) == {"first"}
+    np.testing.assert_array_equal(out.regions["first"], [0])
+    m = meshio.Mesh(mesh.points, [("hexahedron", mesh.cells)],
+                    cell_data={"region": [np.array([0, 4])]})
+    out = from_meshio(m)
+    assert {k: list(v) for k, v in out.regions.items()} == {"region_0": [0], "region_4": [1]}
+
+
+def test_errors_name_the_problem():
+    mesh = box_mesh("tetra")
+    hexes = box_mesh("hexahedron")
+    m = meshio.Mesh(mesh.points, [("tetra", mesh.cells), ("hexahedron", hexes.cells[:1])])
+    with pytest.raises(ValueError, match=r"mixed volume cell types.*hexahedron.*tetra"):
+        from_meshio(m)
+    wedge = meshio.Mesh(np.zeros((6, 3)), [("wedge", np.arange(6)[None])])
+    with pytest.raises(ValueError, match="unsupported volume cell type 'wedge'"):
+        from_meshio(wedge)
+    tri = meshio.Mesh(np.zeros((3, 3)), [("triangle", np.arange(3)[None])])
+    with pytest.raises(ValueError, match=r"no volume cells.*triangle"):
+        from_meshio(tri)
+    flat = meshio.Mesh(np.zeros((4, 2)), [("tetra", np.arange(4)[None])])
+    with pytest.raises(ValueError, match="3D points"):
+        from_meshio(flat)
+    bad = Mesh(mesh.points, mesh.cells, "wedge")
+    with pytest.raises(ValueError, match="unsupported cell type 'wedge'"):
+        to_meshio(bad)
+
+
+def test_gmsh_overlapping_regions_need_binary(tmp_path):
+    mesh = box_mesh("hexahedron")
+    mesh.regions["all"] = np.arange(mesh.n_elements)
+    with pytest.raises(ValueError, match="overlapping regions"):
+        write_mesh(tmp_path / "m.msh", mesh, binary=False)
+    write_mesh(tmp_path / "m.msh", mesh)  # binary by default then
+    assert_same_mesh(mesh, read_mesh(tmp_path / "m.msh"))
