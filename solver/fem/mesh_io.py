@@ -125,8 +125,11 @@ def _read_regions(m: meshio.Mesh, blocks: list[int]) -> dict[str, np.ndarray]:
     return {}
 
 
-def _region_tags(mesh: Mesh) -> tuple[np.ndarray, dict[str, int]] | None:
-    """Integer tag per element (0 = none) if the regions are disjoint, else None."""
+def region_tags(mesh: Mesh) -> tuple[np.ndarray, dict[str, int]] | None:
+    """(n_elem,) int32 tag per element and {name: tag} if the regions are disjoint, else None.
+
+    Tag = 1 + index of the region name in sorted order; 0 = in no region.
+    """
     tags = np.zeros(mesh.n_elements, dtype=np.int32)
     names = {}
     for k, name in enumerate(sorted(mesh.regions), start=1):
@@ -151,7 +154,7 @@ def to_meshio(mesh: Mesh, *, gmsh_tags: bool = False) -> meshio.Mesh:
     for name in mesh.regions:
         if not name or any(c in name for c in "\"\n"):
             raise ValueError(f"region name {name!r} cannot be stored as cell data")
-    tagged = _region_tags(mesh) if mesh.regions else None
+    tagged = region_tags(mesh) if mesh.regions else None
     cell_data: dict[str, list[np.ndarray]] = {}
     if not (gmsh_tags and tagged is not None):  # gmsh: tags alone suffice for disjoint regions
         for name, idx in mesh.regions.items():
@@ -187,7 +190,7 @@ def write_mesh(path: str | os.PathLike, mesh: Mesh, file_format: str | None = No
                                                        and path.suffix == ".msh")
     if gmsh:
         file_format = file_format or "gmsh22"
-        overlapping = bool(mesh.regions) and _region_tags(mesh) is None
+        overlapping = bool(mesh.regions) and region_tags(mesh) is None
         kwargs.setdefault("binary", overlapping)
         if overlapping and not kwargs["binary"]:
             raise ValueError("overlapping regions in a gmsh file need binary=True (meshio 5.3 "
