@@ -103,6 +103,8 @@ def _read_regions(m: meshio.Mesh, blocks: list[int]) -> dict[str, np.ndarray]:
     if m.cell_sets:
         regions = {}
         for name, per_block in m.cell_sets.items():
+            if name.startswith("gmsh:"):  # e.g. gmsh:bounding_entities holds entity tags
+                continue
             idx = [np.asarray(per_block[i], dtype=np.int64).reshape(-1) + offsets[j]
                    for j, i in enumerate(blocks)
                    if i < len(per_block) and per_block[i] is not None]
@@ -183,13 +185,17 @@ def write_mesh(path: str | os.PathLike, mesh: Mesh, file_format: str | None = No
     """Write ``mesh`` with meshio (format from the suffix or ``file_format``).
 
     ``.msh`` files default to gmsh 2.2 with gmsh physical tags, ASCII unless the regions
-    overlap (see the module docstring); other keyword arguments go to ``meshio.write``.
+    overlap (see the module docstring); gmsh 4.1 (``file_format="gmsh"``) is written only
+    without regions (it is read with them). Other keyword arguments go to ``meshio.write``.
     """
     path = Path(path)
     gmsh = (file_format or "").startswith("gmsh") or (file_format is None
                                                        and path.suffix == ".msh")
     if gmsh:
         file_format = file_format or "gmsh22"
+        if file_format != "gmsh22" and mesh.regions:
+            raise ValueError(f"meshio cannot write regions to {file_format!r} (gmsh 4.1 ties "
+                             "physical groups to entities); use 'gmsh22', the .msh default")
         overlapping = bool(mesh.regions) and region_tags(mesh) is None
         kwargs.setdefault("binary", overlapping)
         if overlapping and not kwargs["binary"]:

@@ -151,3 +151,40 @@ def test_gmsh_overlapping_regions_need_binary(tmp_path):
         write_mesh(tmp_path / "m.msh", mesh, binary=False)
     write_mesh(tmp_path / "m.msh", mesh)  # binary by default then
     assert_same_mesh(mesh, read_mesh(tmp_path / "m.msh"))
+
+
+def _gmsh41_text(mesh: Mesh) -> str:
+    """A gmsh 4.1 ASCII file as gmsh writes it: one volume entity per physical group."""
+    names = sorted(mesh.regions)
+    lines = ["$MeshFormat", "4.1 0 8", "$EndMeshFormat", "$PhysicalNames", str(len(names))]
+    lines += [f'3 {k} "{n}"' for k, n in enumerate(names, start=1)]
+    lines += ["$EndPhysicalNames", "$Entities", f"0 0 0 {len(names)}"]
+    lines += [f"{k} 0 0 0 1 1 1 1 {k} 0" for k in range(1, len(names) + 1)]
+    n = mesh.n_nodes
+    lines += ["$EndEntities", "$Nodes", f"1 {n} 1 {n}", f"3 1 0 {n}"]
+    lines += [str(i + 1) for i in range(n)] + [" ".join(repr(float(c)) for c in p)
+                                                for p in mesh.points]
+    lines += ["$EndNodes", "$Elements", f"{len(names)} {mesh.n_elements} 1 {mesh.n_elements}"]
+    for k, name in enumerate(names, start=1):
+        idx = mesh.regions[name]
+        lines.append(f"3 {k} 5 {len(idx)}")
+        lines += [" ".join(str(v) for v in [e + 1, *(mesh.cells[e] + 1)]) for e in idx]
+    return "\n".join(lines + ["$EndElements", ""])
+
+
+def test_reads_gmsh41_physical_groups(tmp_path):
+    mesh = box_mesh("hexahedron", n=(2, 2, 2), jitter=0.2)
+    path = tmp_path / "m41.msh"
+    path.write_text(_gmsh41_text(mesh))
+    out = read_mesh(path)
+    order = np.concatenate([mesh.regions["bottom"], mesh.regions["top"]])  # blocks in file order
+    np.testing.assert_array_equal(out.points, mesh.points)
+    np.testing.assert_array_equal(out.cells, mesh.cells[order])
+    nb = len(mesh.regions["bottom"])
+    assert {k: list(v) for k, v in out.regions.items()} == {
+        "bottom": list(range(nb)), "top": list(range(nb, mesh.n_elements))}
+    with pytest.raises(ValueError, match="cannot write regions to 'gmsh'"):
+        write_mesh(tmp_path / "w.msh", mesh, file_format="gmsh")
+    mesh.regions = {}
+    write_mesh(tmp_path / "w.msh", mesh, file_format="gmsh")
+    assert_same_mesh(mesh, read_mesh(tmp_path / "w.msh"))
