@@ -56,9 +56,15 @@ _RESERVED_ATTR_PREFIX = "frde_"
 
 
 def _check_name(kind: str, name: str) -> None:
-    if not isinstance(name, str) or not name or "/" in name or ":" in name or name in (".",
-                                                                                         ".."):
+    bad = not isinstance(name, str) or not name or name in (".", "..")
+    if bad or "/" in name or ":" in name:
         raise ValueError(f"{kind} name {name!r} must be a non-empty string without '/' or ':'")
+
+
+def _numpy_to_json(obj: Any) -> Any:
+    if isinstance(obj, np.ndarray | np.generic):
+        return obj.tolist()
+    raise TypeError(f"{type(obj).__name__} is not JSON-serializable")
 
 
 def _validate(mesh: Mesh, displacement_mm, step_values, element_fields, attrs):
@@ -95,7 +101,7 @@ def _validate(mesh: Mesh, displacement_mm, step_values, element_fields, attrs):
             raise ValueError(f"attr key {key!r} must be a non-empty string not starting with "
                              f"{_RESERVED_ATTR_PREFIX!r}")
         try:
-            encoded[key] = json.dumps(value, allow_nan=True)
+            encoded[key] = json.dumps(value, default=_numpy_to_json)
         except TypeError as e:
             raise ValueError(f"attr {key!r} is not JSON-serializable: {e}") from e
     return u, steps, fields, encoded

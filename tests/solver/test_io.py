@@ -58,6 +58,7 @@ def test_round_trip(tmp_path, mesh, rng):
     for k, v in data["element_fields"].items():
         np.testing.assert_array_equal(out["fields"][k], v)
     assert out["attrs"] == data["attrs"]
+
     newton = out["newton"]
     assert list(newton) == ["step", "increment", "iteration", "residual_norm", "converged",
                             "status", "line_search"]
@@ -70,6 +71,15 @@ def test_round_trip(tmp_path, mesh, rng):
     assert newton["converged"].dtype == np.float64 and np.isnan(newton["converged"][-1])
     assert list(newton["status"]) == ["ok"] * (len(rows) - 1) + [""]
     assert np.isnan(newton["line_search"][:-1]).all() and newton["line_search"][-1] == 0.5
+
+
+def test_numpy_values_in_attrs_become_json(tmp_path, rng):
+    mesh = box_mesh("hexahedron")
+    data = random_results(mesh, rng)
+    data["attrs"] = {"provenance": {"dofs": np.int64(81), "tip": np.array([1.0, 2.0])}}
+    write_results(tmp_path / "r.h5", mesh, **data)
+    assert read_results(tmp_path / "r.h5")["attrs"] == {"provenance": {"dofs": 81,
+                                                                       "tip": [1.0, 2.0]}}
 
 
 def test_layout_is_as_documented(tmp_path, mesh, rng):
