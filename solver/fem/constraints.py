@@ -9,7 +9,7 @@ force (``force_N``, total on the set).
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -47,6 +47,16 @@ class Tie:
 
 
 @dataclass
+class NodalForces:
+    """Dead forces (N) on the nodes of a set in one component: ``force_N(lam)`` -> (n_nodes,)."""
+
+    nodes: np.ndarray
+    component: int
+    force_N: Callable[[float], np.ndarray | float]
+    name: str = ""
+
+
+@dataclass
 class DofMap:
     """Reduced unknowns q of one constraint set: u = u_prescribed + T q (T is 0/1)."""
 
@@ -54,9 +64,16 @@ class DofMap:
     n_red: int
     prescribed: list[tuple[np.ndarray, Callable[[float], np.ndarray | float]]]
     tie_columns: list[tuple[int, Callable[[float], float]]]  # (reduced index, force_N)
+    nodal_forces: list[NodalForces] = field(default_factory=list)
 
     @classmethod
-    def build(cls, ndof: int, dirichlet: list[Dirichlet], ties: list[Tie]) -> DofMap:
+    def build(
+        cls,
+        ndof: int,
+        dirichlet: list[Dirichlet],
+        ties: list[Tie],
+        forces: list[NodalForces] | None = None,
+    ) -> DofMap:
         red = np.zeros(ndof, dtype=np.int64)  # 0 = free, -1 = prescribed, -2-k = tie k
         prescribed = []
         for bc in dirichlet:
@@ -84,7 +101,7 @@ class DofMap:
             out[dofs] = n
             tie_columns.append((n, force))
             n += 1
-        return cls(red=out, n_red=n, prescribed=prescribed, tie_columns=tie_columns)
+        return cls(out, n, prescribed, tie_columns, list(forces or []))
 
     def prescribed_values(self, u: np.ndarray, lam: float) -> None:
         """Write the prescribed displacements at load factor lam into the flat vector u."""
@@ -96,6 +113,11 @@ class DofMap:
         f = np.zeros(self.n_red)
         for col, fn in self.tie_columns:
             f[col] += fn(lam)
+        if self.nodal_forces:
+            full = np.zeros(len(self.red))
+            for nf in self.nodal_forces:
+                np.add.at(full, 3 * np.asarray(nf.nodes) + nf.component, nf.force_N(lam))
+            f += self.reduce(full)
         return f
 
     def reduce(self, r_full: np.ndarray) -> np.ndarray:

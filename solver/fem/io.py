@@ -48,9 +48,13 @@ from solver.fem.mesh_io import region_tags
 
 FORMAT = "frde-results"
 FORMAT_VERSION = 1
-XDMF_TOPOLOGY = {"hexahedron": "Hexahedron", "hexahedron20": "Hexahedron_20",
-                 "hexahedron27": "Hexahedron_27", "tetra": "Tetrahedron",
-                 "tetra10": "Tetrahedron_10"}
+XDMF_TOPOLOGY = {
+    "hexahedron": "Hexahedron",
+    "hexahedron20": "Hexahedron_20",
+    "hexahedron27": "Hexahedron_27",
+    "tetra": "Tetrahedron",
+    "tetra10": "Tetrahedron_10",
+}
 _XDMF_ATTRIBUTE = {(): "Scalar", (3,): "Vector", (3, 3): "Tensor", (6,): "Tensor6"}
 _RESERVED_ATTR_PREFIX = "frde_"
 
@@ -69,12 +73,14 @@ def _numpy_to_json(obj: Any) -> Any:
 
 def _validate(mesh: Mesh, displacement_mm, step_values, element_fields, attrs):
     if mesh.cell_type not in XDMF_TOPOLOGY:
-        raise ValueError(f"unsupported cell type {mesh.cell_type!r}; "
-                         f"supported: {', '.join(XDMF_TOPOLOGY)}")
+        raise ValueError(
+            f"unsupported cell type {mesh.cell_type!r}; supported: {', '.join(XDMF_TOPOLOGY)}"
+        )
     u = np.asarray(displacement_mm, dtype=float)
     if u.ndim != 3 or u.shape[1:] != (mesh.n_nodes, 3):
-        raise ValueError(f"displacement_mm must have shape (n_steps, {mesh.n_nodes}, 3), "
-                         f"got {u.shape}")
+        raise ValueError(
+            f"displacement_mm must have shape (n_steps, {mesh.n_nodes}, 3), got {u.shape}"
+        )
     n_steps = u.shape[0]
     steps = {}
     for name, v in step_values.items():
@@ -90,16 +96,20 @@ def _validate(mesh: Mesh, displacement_mm, step_values, element_fields, attrs):
             raise ValueError("element field name 'displacement_mm' is reserved")
         v = np.asarray(v)
         if v.ndim < 2 or v.shape[:2] != (n_steps, mesh.n_elements):
-            raise ValueError(f"element field {name!r} must have shape (n_steps={n_steps}, "
-                             f"n_elem={mesh.n_elements}, ...), got {v.shape}")
+            raise ValueError(
+                f"element field {name!r} must have shape (n_steps={n_steps}, "
+                f"n_elem={mesh.n_elements}, ...), got {v.shape}"
+            )
         fields[name] = v
     for name in mesh.regions:
         _check_name("region", name)
     encoded = {}
     for key, value in attrs.items():
         if not isinstance(key, str) or not key or key.startswith(_RESERVED_ATTR_PREFIX):
-            raise ValueError(f"attr key {key!r} must be a non-empty string not starting with "
-                             f"{_RESERVED_ATTR_PREFIX!r}")
+            raise ValueError(
+                f"attr key {key!r} must be a non-empty string not starting with "
+                f"{_RESERVED_ATTR_PREFIX!r}"
+            )
         try:
             encoded[key] = json.dumps(value, default=_numpy_to_json)
         except TypeError as e:
@@ -119,14 +129,16 @@ def _newton_columns(history: Sequence[Mapping[str, Any]]) -> dict[str, np.ndarra
         present = [v for v in vals if v is not None]
         if all(isinstance(v, bool | np.bool_) for v in present) and len(present) == len(vals):
             columns[name] = np.array(vals, dtype=bool)
-        elif (all(isinstance(v, Integral) and not isinstance(v, bool) for v in present)
-              and len(present) == len(vals)):
+        elif all(isinstance(v, Integral) and not isinstance(v, bool) for v in present) and len(
+            present
+        ) == len(vals):
             columns[name] = np.array(vals, dtype=np.int64)
         elif all(isinstance(v, Real) for v in present):
             columns[name] = np.array([np.nan if v is None else float(v) for v in vals])
         else:
-            columns[name] = np.array(["" if v is None else str(v) for v in vals],
-                                     dtype=h5py.string_dtype())
+            columns[name] = np.array(
+                ["" if v is None else str(v) for v in vals], dtype=h5py.string_dtype()
+            )
     return columns
 
 
@@ -177,27 +189,38 @@ def _write_step_views(f: h5py.File, arrays: dict[str, np.ndarray]) -> None:
 def _xdmf_data_item(parent: ET.Element, h5name: str, h5path: str, shape, dtype) -> None:
     dtype = np.dtype(dtype)
     kind = {"f": "Float", "i": "Int", "u": "UInt", "b": "UChar"}[dtype.kind]
-    ET.SubElement(parent, "DataItem", DataType=kind, Precision=str(dtype.itemsize),
-                  Dimensions=" ".join(str(int(d)) for d in shape),
-                  Format="HDF").text = f"{h5name}:{h5path}"
+    ET.SubElement(
+        parent,
+        "DataItem",
+        DataType=kind,
+        Precision=str(dtype.itemsize),
+        Dimensions=" ".join(str(int(d)) for d in shape),
+        Format="HDF",
+    ).text = f"{h5name}:{h5path}"
 
 
 def _xdmf_tree(h5name: str, mesh: Mesh, u, fields, times, region_ids: bool) -> ET.ElementTree:
     root = ET.Element("Xdmf", Version="3.0")
     domain = ET.SubElement(root, "Domain")
-    coll = ET.SubElement(domain, "Grid", Name="frde", GridType="Collection",
-                         CollectionType="Temporal")
+    coll = ET.SubElement(
+        domain, "Grid", Name="frde", GridType="Collection", CollectionType="Temporal"
+    )
     cells = np.asarray(mesh.cells, dtype=np.int64)
     for k, t in enumerate(times):
         grid = ET.SubElement(coll, "Grid", Name=f"step_{k}", GridType="Uniform")
         ET.SubElement(grid, "Time", Value=repr(float(t)))
-        topo = ET.SubElement(grid, "Topology", TopologyType=XDMF_TOPOLOGY[mesh.cell_type],
-                             NumberOfElements=str(mesh.n_elements))
+        topo = ET.SubElement(
+            grid,
+            "Topology",
+            TopologyType=XDMF_TOPOLOGY[mesh.cell_type],
+            NumberOfElements=str(mesh.n_elements),
+        )
         _xdmf_data_item(topo, h5name, "/mesh/cells", cells.shape, cells.dtype)
         geo = ET.SubElement(grid, "Geometry", GeometryType="XYZ")
         _xdmf_data_item(geo, h5name, "/mesh/points", (mesh.n_nodes, 3), np.float64)
-        att = ET.SubElement(grid, "Attribute", Name="displacement_mm", AttributeType="Vector",
-                            Center="Node")
+        att = ET.SubElement(
+            grid, "Attribute", Name="displacement_mm", AttributeType="Vector", Center="Node"
+        )
         _xdmf_data_item(att, h5name, f"/xdmf/step_{k}/displacement_mm", u.shape[1:], u.dtype)
         for name, v in fields.items():
             kind = _XDMF_ATTRIBUTE.get(v.shape[2:])
@@ -206,8 +229,9 @@ def _xdmf_tree(h5name: str, mesh: Mesh, u, fields, times, region_ids: bool) -> E
             att = ET.SubElement(grid, "Attribute", Name=name, AttributeType=kind, Center="Cell")
             _xdmf_data_item(att, h5name, f"/xdmf/step_{k}/{name}", v.shape[1:], v.dtype)
         if region_ids:
-            att = ET.SubElement(grid, "Attribute", Name="region_id", AttributeType="Scalar",
-                                Center="Cell")
+            att = ET.SubElement(
+                grid, "Attribute", Name="region_id", AttributeType="Scalar", Center="Cell"
+            )
             _xdmf_data_item(att, h5name, "/mesh/region_id", (mesh.n_elements,), np.int32)
     ET.indent(root)
     return ET.ElementTree(root)
@@ -261,10 +285,17 @@ def write_results(
     if xdmf_path == path:
         raise ValueError(f"results path {path} must not end in .xdmf (that is the sidecar)")
     if ":" in path.name:
-        raise ValueError(f"results file name {path.name!r} must not contain ':' (XDMF "
-                         "references the HDF5 file as 'name:/dataset')")
-    u, steps, fields, encoded = _validate(mesh, displacement_mm, dict(step_values or {}),
-                                          dict(element_fields or {}), dict(attrs or {}))
+        raise ValueError(
+            f"results file name {path.name!r} must not contain ':' (XDMF "
+            "references the HDF5 file as 'name:/dataset')"
+        )
+    u, steps, fields, encoded = _validate(
+        mesh,
+        displacement_mm,
+        dict(step_values or {}),
+        dict(element_fields or {}),
+        dict(attrs or {}),
+    )
     newton = _newton_columns(list(newton_history or []))
     if xdmf_time is not None:
         if xdmf_time not in steps:
@@ -301,12 +332,16 @@ def read_results(path: str | os.PathLike) -> dict[str, Any]:
             raise ValueError(f"{path} is not an {FORMAT} file")
         version = int(f.attrs["frde_format_version"])
         if version > FORMAT_VERSION:
-            raise ValueError(f"{path} has format version {version}; this frde reads up to "
-                             f"{FORMAT_VERSION}")
+            raise ValueError(
+                f"{path} has format version {version}; this frde reads up to {FORMAT_VERSION}"
+            )
         g = f["mesh"]
-        mesh = Mesh(points=g["points"][()], cells=g["cells"][()],
-                    cell_type=str(g["cells"].attrs["cell_type"]),
-                    regions={name: d[()] for name, d in g["regions"].items()})
+        mesh = Mesh(
+            points=g["points"][()],
+            cells=g["cells"][()],
+            cell_type=str(g["cells"].attrs["cell_type"]),
+            regions={name: d[()] for name, d in g["regions"].items()},
+        )
         newton_group = f["newton"]
         order = json.loads(newton_group.attrs["columns"])
         newton = {}
@@ -317,10 +352,12 @@ def read_results(path: str | os.PathLike) -> dict[str, Any]:
             "mesh": mesh,
             "displacement_mm": f["fields/displacement_mm"][()],
             "steps": {name: d[()] for name, d in f["steps"].items()},
-            "fields": {name: d[()] for name, d in f["fields"].items()
-                       if name != "displacement_mm"},
-            "attrs": {k: json.loads(v) for k, v in f.attrs.items()
-                      if not k.startswith(_RESERVED_ATTR_PREFIX)},
+            "fields": {name: d[()] for name, d in f["fields"].items() if name != "displacement_mm"},
+            "attrs": {
+                k: json.loads(v)
+                for k, v in f.attrs.items()
+                if not k.startswith(_RESERVED_ATTR_PREFIX)
+            },
             "newton": newton,
             "format_version": version,
         }

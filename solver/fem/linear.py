@@ -16,25 +16,49 @@ import scipy.sparse.linalg as spla
 Factor = Callable[[sp.csr_matrix], Callable[[np.ndarray], np.ndarray]]
 
 
-def _scipy_factor(A: sp.csr_matrix):
-    lu = spla.splu(A.tocsc(), permc_spec="COLAMD")
-    return lu.solve
-
-
-def _pardiso_factor() -> Factor:
-    import pypardiso
-
+def _scipy_factor() -> Factor:
     def factor(A: sp.csr_matrix):
-        solver = pypardiso.PyPardisoSolver()
-        A = sp.csr_matrix(A)
-        solver.factorize(A)
-
-        def solve(b: np.ndarray) -> np.ndarray:
-            return solver.solve(A, b)
-
-        return solve
+        lu = spla.splu(A.tocsc(), permc_spec="COLAMD")  # measured faster than MMD_AT_PLUS_A here
+        return lu.solve
 
     return factor
+
+
+class _PardisoSymmetric:
+    """MKL PARDISO on the upper triangle (real symmetric indefinite, mtype -2).
+
+    The symbolic analysis (phase 11) runs once per sparsity pattern; each new matrix of the
+    same pattern only gets a numerical factorization (phase 22), each right-hand side a
+    solve (phase 33).
+    """
+
+    def __init__(self):
+        import pypardiso
+
+        self.solver = pypardiso.PyPardisoSolver(mtype=-2)
+        self.pattern: tuple[np.ndarray, np.ndarray] | None = None
+
+    def __call__(self, A: sp.csr_matrix):
+        U = sp.triu(A, format="csr")
+        U.sort_indices()
+        s = self.solver
+        s._check_A(U)
+        same = self.pattern is not None and (
+            np.array_equal(self.pattern[0], U.indptr) and np.array_equal(self.pattern[1], U.indices)
+        )
+        dummy = np.zeros((U.shape[0], 1))
+        if not same:
+            s.set_phase(11)
+            s._call_pardiso(U, dummy)
+            self.pattern = (U.indptr.copy(), U.indices.copy())
+        s.set_phase(22)
+        s._call_pardiso(U, dummy)
+
+        def solve(b: np.ndarray) -> np.ndarray:
+            s.set_phase(33)
+            return s._call_pardiso(U, np.asfortranarray(b.reshape(-1, 1)))[:, 0]
+
+        return solve
 
 
 def available() -> list[str]:
@@ -55,9 +79,9 @@ def make_linear_solver(name: str | None = None) -> tuple[str, Factor]:
     if name == "auto":
         name = "pardiso" if "pardiso" in available() else "scipy"
     if name == "scipy":
-        return name, _scipy_factor
+        return name, _scipy_factor()
     if name == "pardiso":
         if "pardiso" not in available():
             raise ValueError("linear solver 'pardiso' needs pypardiso: pip install 'frde[fast]'")
-        return name, _pardiso_factor()
+        return name, _PardisoSymmetric()
     raise ValueError(f"linear solver must be 'auto', 'scipy' or 'pardiso', got {name!r}")

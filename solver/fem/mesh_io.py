@@ -38,20 +38,42 @@ import numpy as np
 from solver.fem.mesh import Mesh
 
 SUPPORTED_CELL_TYPES = ("hexahedron", "hexahedron20", "hexahedron27", "tetra", "tetra10")
-NODES_PER_CELL = {"hexahedron": 8, "hexahedron20": 20, "hexahedron27": 27, "tetra": 4,
-                  "tetra10": 10}
+NODES_PER_CELL = {
+    "hexahedron": 8,
+    "hexahedron20": 20,
+    "hexahedron27": 27,
+    "tetra": 4,
+    "tetra10": 10,
+}
 # meshio volume types we can recognise but do not support
 _OTHER_VOLUME_TYPES = {
-    "wedge", "wedge12", "wedge15", "wedge18", "pyramid", "pyramid13", "pyramid14",
-    "hexahedron24", "hexahedron64", "hexahedron125", "tetra20", "tetra35", "tetra56",
-    "polyhedron", "VTK_LAGRANGE_HEXAHEDRON", "VTK_LAGRANGE_TETRAHEDRON", "VTK_LAGRANGE_WEDGE",
+    "wedge",
+    "wedge12",
+    "wedge15",
+    "wedge18",
+    "pyramid",
+    "pyramid13",
+    "pyramid14",
+    "hexahedron24",
+    "hexahedron64",
+    "hexahedron125",
+    "tetra20",
+    "tetra35",
+    "tetra56",
+    "polyhedron",
+    "VTK_LAGRANGE_HEXAHEDRON",
+    "VTK_LAGRANGE_TETRAHEDRON",
+    "VTK_LAGRANGE_WEDGE",
 }
 REGION_PREFIX = "region:"
 
 
 def _is_volume(cell_type: str) -> bool:
-    return (cell_type in SUPPORTED_CELL_TYPES or cell_type in _OTHER_VOLUME_TYPES
-            or cell_type.startswith(("hexahedron", "tetra", "wedge", "pyramid", "polyhedron")))
+    return (
+        cell_type in SUPPORTED_CELL_TYPES
+        or cell_type in _OTHER_VOLUME_TYPES
+        or cell_type.startswith(("hexahedron", "tetra", "wedge", "pyramid", "polyhedron"))
+    )
 
 
 def from_meshio(m: meshio.Mesh) -> Mesh:
@@ -68,24 +90,30 @@ def from_meshio(m: meshio.Mesh) -> Mesh:
     types = sorted({b.type for _, b in volume})
     if not volume:
         found = sorted({b.type for b in m.cells}) or ["no cells"]
-        raise ValueError(f"no volume cells in the mesh (found {', '.join(found)}); "
-                         f"supported: {', '.join(SUPPORTED_CELL_TYPES)}")
+        raise ValueError(
+            f"no volume cells in the mesh (found {', '.join(found)}); "
+            f"supported: {', '.join(SUPPORTED_CELL_TYPES)}"
+        )
     if len(types) > 1:
-        raise ValueError(f"mixed volume cell types {types}: a Mesh holds a single cell type "
-                         f"(one of {', '.join(SUPPORTED_CELL_TYPES)})")
+        raise ValueError(
+            f"mixed volume cell types {types}: a Mesh holds a single cell type "
+            f"(one of {', '.join(SUPPORTED_CELL_TYPES)})"
+        )
     cell_type = types[0]
     if cell_type not in SUPPORTED_CELL_TYPES:
-        raise ValueError(f"unsupported volume cell type {cell_type!r}; "
-                         f"supported: {', '.join(SUPPORTED_CELL_TYPES)}")
+        raise ValueError(
+            f"unsupported volume cell type {cell_type!r}; "
+            f"supported: {', '.join(SUPPORTED_CELL_TYPES)}"
+        )
     blocks = [i for i, _ in volume]
     cells = np.concatenate([np.asarray(m.cells[i].data, dtype=np.int64) for i in blocks])
     if cells.shape[1] != NODES_PER_CELL[cell_type]:
-        raise ValueError(f"{cell_type} cells have {cells.shape[1]} nodes, "
-                         f"expected {NODES_PER_CELL[cell_type]}")
+        raise ValueError(
+            f"{cell_type} cells have {cells.shape[1]} nodes, expected {NODES_PER_CELL[cell_type]}"
+        )
     if cells.size and (cells.min() < 0 or cells.max() >= len(points)):
         raise ValueError(f"cell connectivity refers to nodes outside 0..{len(points) - 1}")
-    return Mesh(points=points, cells=cells, cell_type=cell_type,
-                regions=_read_regions(m, blocks))
+    return Mesh(points=points, cells=cells, cell_type=cell_type, regions=_read_regions(m, blocks))
 
 
 def _block_data(m: meshio.Mesh, key: str, blocks: list[int]) -> np.ndarray:
@@ -98,16 +126,19 @@ def _read_regions(m: meshio.Mesh, blocks: list[int]) -> dict[str, np.ndarray]:
     offsets = np.concatenate([[0], np.cumsum(sizes)])
     own = sorted(k for k in m.cell_data if k.startswith(REGION_PREFIX))
     if own:
-        return {k[len(REGION_PREFIX):]: np.flatnonzero(_block_data(m, k, blocks) != 0)
-                for k in own}
+        return {
+            k[len(REGION_PREFIX) :]: np.flatnonzero(_block_data(m, k, blocks) != 0) for k in own
+        }
     if m.cell_sets:
         regions = {}
         for name, per_block in m.cell_sets.items():
             if name.startswith("gmsh:"):  # e.g. gmsh:bounding_entities holds entity tags
                 continue
-            idx = [np.asarray(per_block[i], dtype=np.int64).reshape(-1) + offsets[j]
-                   for j, i in enumerate(blocks)
-                   if i < len(per_block) and per_block[i] is not None]
+            idx = [
+                np.asarray(per_block[i], dtype=np.int64).reshape(-1) + offsets[j]
+                for j, i in enumerate(blocks)
+                if i < len(per_block) and per_block[i] is not None
+            ]
             idx = np.unique(np.concatenate(idx)) if idx else np.zeros(0, np.int64)
             if idx.size:
                 regions[name] = idx
@@ -119,11 +150,17 @@ def _read_regions(m: meshio.Mesh, blocks: list[int]) -> dict[str, np.ndarray]:
             if not np.all(tags == np.round(tags)):
                 raise ValueError(f"cell data {key!r} must hold integer region tags")
             tags = tags.astype(np.int64)
-            names = {int(v[0]): n for n, v in (m.field_data or {}).items()
-                     if np.size(v) >= 2 and int(np.ravel(v)[1]) == 3}
+            names = {
+                int(v[0]): n
+                for n, v in (m.field_data or {}).items()
+                if np.size(v) >= 2 and int(np.ravel(v)[1]) == 3
+            }
             prefix = "physical" if key == "gmsh:physical" else "region"
-            return {names.get(int(t), f"{prefix}_{int(t)}"): np.flatnonzero(tags == t)
-                    for t in np.unique(tags) if not (key == "gmsh:physical" and t == 0)}
+            return {
+                names.get(int(t), f"{prefix}_{int(t)}"): np.flatnonzero(tags == t)
+                for t in np.unique(tags)
+                if not (key == "gmsh:physical" and t == 0)
+            }
     return {}
 
 
@@ -150,11 +187,13 @@ def to_meshio(mesh: Mesh, *, gmsh_tags: bool = False) -> meshio.Mesh:
     with PhysicalNames in ``field_data`` (for ``.msh``) instead of ``"region"``.
     """
     if mesh.cell_type not in SUPPORTED_CELL_TYPES:
-        raise ValueError(f"unsupported cell type {mesh.cell_type!r}; "
-                         f"supported: {', '.join(SUPPORTED_CELL_TYPES)}")
+        raise ValueError(
+            f"unsupported cell type {mesh.cell_type!r}; "
+            f"supported: {', '.join(SUPPORTED_CELL_TYPES)}"
+        )
     cells = np.asarray(mesh.cells, dtype=np.int64)
     for name in mesh.regions:
-        if not name or any(c in name for c in "\"\n"):
+        if not name or any(c in name for c in '"\n'):
             raise ValueError(f"region name {name!r} cannot be stored as cell data")
     tagged = region_tags(mesh) if mesh.regions else None
     cell_data: dict[str, list[np.ndarray]] = {}
@@ -171,8 +210,12 @@ def to_meshio(mesh: Mesh, *, gmsh_tags: bool = False) -> meshio.Mesh:
         field_data = {n: np.array([t, 3]) for n, t in names.items()}
     elif tagged is not None:
         cell_data["region"] = [tags]
-    return meshio.Mesh(np.asarray(mesh.points, dtype=float), [(mesh.cell_type, cells)],
-                       cell_data=cell_data, field_data=field_data)
+    return meshio.Mesh(
+        np.asarray(mesh.points, dtype=float),
+        [(mesh.cell_type, cells)],
+        cell_data=cell_data,
+        field_data=field_data,
+    )
 
 
 def read_mesh(path: str | os.PathLike, file_format: str | None = None) -> Mesh:
@@ -180,8 +223,9 @@ def read_mesh(path: str | os.PathLike, file_format: str | None = None) -> Mesh:
     return from_meshio(meshio.read(path, file_format=file_format))
 
 
-def write_mesh(path: str | os.PathLike, mesh: Mesh, file_format: str | None = None,
-               **kwargs) -> None:
+def write_mesh(
+    path: str | os.PathLike, mesh: Mesh, file_format: str | None = None, **kwargs
+) -> None:
     """Write ``mesh`` with meshio (format from the suffix or ``file_format``).
 
     ``.msh`` files default to gmsh 2.2 with gmsh physical tags, ASCII unless the regions
@@ -189,16 +233,19 @@ def write_mesh(path: str | os.PathLike, mesh: Mesh, file_format: str | None = No
     without regions (it is read with them). Other keyword arguments go to ``meshio.write``.
     """
     path = Path(path)
-    gmsh = (file_format or "").startswith("gmsh") or (file_format is None
-                                                       and path.suffix == ".msh")
+    gmsh = (file_format or "").startswith("gmsh") or (file_format is None and path.suffix == ".msh")
     if gmsh:
         file_format = file_format or "gmsh22"
         if file_format != "gmsh22" and mesh.regions:
-            raise ValueError(f"meshio cannot write regions to {file_format!r} (gmsh 4.1 ties "
-                             "physical groups to entities); use 'gmsh22', the .msh default")
+            raise ValueError(
+                f"meshio cannot write regions to {file_format!r} (gmsh 4.1 ties "
+                "physical groups to entities); use 'gmsh22', the .msh default"
+            )
         overlapping = bool(mesh.regions) and region_tags(mesh) is None
         kwargs.setdefault("binary", overlapping)
         if overlapping and not kwargs["binary"]:
-            raise ValueError("overlapping regions in a gmsh file need binary=True (meshio 5.3 "
-                             "writes unreadable ASCII ElementData under NumPy 2)")
+            raise ValueError(
+                "overlapping regions in a gmsh file need binary=True (meshio 5.3 "
+                "writes unreadable ASCII ElementData under NumPy 2)"
+            )
     meshio.write(path, to_meshio(mesh, gmsh_tags=gmsh), file_format=file_format, **kwargs)

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from solver.fem.assembly import Assembler, NonPositiveJacobian, SparsePattern
-from solver.fem.constraints import Dirichlet, DofMap, Tie
+from solver.fem.constraints import Dirichlet, DofMap, NodalForces, Tie
 from solver.fem.linear import make_linear_solver
 
 log = logging.getLogger("frde.newton")
@@ -35,6 +35,7 @@ class Stage:
     n_reports: int
     dirichlet: list[Dirichlet]
     ties: list[Tie] = field(default_factory=list)
+    forces: list[NodalForces] = field(default_factory=list)
     field_scale: Callable[[float], float] = lambda lam: 0.0
     values: Callable[[float], dict] = lambda lam: {}  # reported with each step, e.g. voltage_V
 
@@ -100,6 +101,8 @@ def solve(
     opt = options or NewtonOptions()
     lin_name, lin_factor = make_linear_solver(opt.linear_solver)
     ndof = assembler.ndof
+    pts = assembler.mesh.points
+    length = float(np.linalg.norm(pts.max(axis=0) - pts.min(axis=0)))  # mm, for increments
     u = np.zeros(ndof)
     reports: list[Report] = []
     history: list[dict] = []
@@ -116,7 +119,7 @@ def solve(
     for stage_or_fn in stages:
         stage = stage_or_fn if isinstance(stage_or_fn, Stage) else stage_or_fn(reports)
         t0 = time.perf_counter()
-        dm = DofMap.build(ndof, stage.dirichlet, stage.ties)
+        dm = DofMap.build(ndof, stage.dirichlet, stage.ties, stage.forces)
         pattern = SparsePattern(assembler.edof, dm.red, dm.n_red)
         timings["pattern_s"] += time.perf_counter() - t0
         m = dm.red >= 0
@@ -149,6 +152,7 @@ def solve(
                 alpha *= 0.5
             else:
                 return None
+            log.debug("step length %.3g", alpha)
             if opt.chord:
                 t = time.perf_counter()
                 q_c = q_try + lu(-rr_t)
@@ -164,6 +168,24 @@ def solve(
             r_t, ra_t, K_t = assemble(uf_try, scale)
             return q_try, uf_try, r_t, ra_t, K_t, rr_t
 
+        def dirichlet_predictor(q_, lam0, lam1, stage=stage, dm=dm, pattern=pattern):
+            """Linear response of the free unknowns to the change of the prescribed values
+            (and loads) from lam0 to lam1: K dq = -(r(u0) - f_ext(lam1) + K_fp du_p). Without
+            it, a prescribed jump at the boundary inverts the elements next to it."""
+            u0 = state(q_, lam0)
+            du_p = state(np.zeros_like(q_), lam1) - state(np.zeros_like(q_), lam0)
+            try:
+                r0, _, Ke0 = assemble(u0, stage.field_scale(lam0))
+            except NonPositiveJacobian:
+                return q_
+            Kdu = np.einsum("eij,ej->ei", Ke0, du_p[assembler.edof])
+            Kdu = np.bincount(assembler.edof.ravel(), Kdu.ravel(), minlength=ndof)
+            rhs = dm.reduce(r0 + Kdu) - dm.external_force(lam1)
+            t = time.perf_counter()
+            dq = lin_factor(pattern.matrix(Ke0))(-rhs)
+            timings["linear_solve_s"] += time.perf_counter() - t
+            return q_ + dq if np.all(np.isfinite(dq)) else q_
+
         def newton(q_start, lam_, stage=stage, dm=dm, pattern=pattern):
             """Returns (ok, q, iterations, u_full, r_full, reason)."""
             scale = stage.field_scale(lam_)
@@ -175,10 +197,17 @@ def solve(
             except NonPositiveJacobian as exc:
                 return False, q_, 0, uf, None, str(exc)
             rr = dm.reduce(r) - f_ext
+            r0 = float(np.linalg.norm(rr))
+            dq_inf = np.inf
             for it in range(1, opt.max_iterations + 1):
                 if should_stop is not None and should_stop():
                     raise Cancelled("stopped on request")
-                fref = max(float(np.linalg.norm(dm.reduce(r_abs))), float(np.linalg.norm(f_ext)))
+                # force scale: the absolute internal-force contributions, the dead loads and the
+                # first residual of the increment (a free film under a field is stress-free in
+                # total, so its internal forces vanish at equilibrium)
+                fref = max(
+                    float(np.linalg.norm(dm.reduce(r_abs))), float(np.linalg.norm(f_ext)), r0
+                )
                 nr = float(np.linalg.norm(rr))
                 history.append(
                     dict(
@@ -194,7 +223,8 @@ def solve(
                 )
                 if not np.isfinite(nr):
                     return False, q_, it, uf, r, "non-finite residual"
-                if nr <= opt.rtol * fref or nr == 0.0:
+                # converged on the residual, or on an increment at round-off level
+                if nr <= opt.rtol * fref or (dq_inf <= 1e-12 * length and nr <= 1e-5 * fref):
                     return True, q_, it - 1, uf, r, ""
                 t = time.perf_counter()
                 lu = lin_factor(pattern.matrix(Ke))
@@ -205,6 +235,7 @@ def solve(
                 step = newton_step(q_, dq, lam_, scale, f_ext, nr, lu)
                 if step is None:
                     return False, q_, it, uf, r, "no admissible Newton step (det F <= 0)"
+                dq_inf = float(np.abs(step[0] - q_).max(initial=0.0))
                 q_, uf, r, r_abs, Ke, rr = step
             return (
                 False,
@@ -215,6 +246,8 @@ def solve(
                 f"no convergence in {opt.max_iterations} iterations",
             )
 
+        zero = np.zeros(dm.n_red)
+        moving = bool(np.any(state(zero, 1.0) != state(zero, 0.0)))
         lam = 0.0
         base = 1.0 / stage.n_reports
         dlam = base
@@ -238,7 +271,14 @@ def solve(
                 lam_try = min(lam + dlam, target)
                 if target - lam_try < 1e-3 * base:
                     lam_try = target
-                q_pred = extrapolate(path[-3:], lam_try) if len(path) > 1 else q
+                # prescribed displacements that move: the linear (Dirichlet) predictor from the
+                # converged state; loads and fields only: extrapolate the converged path
+                if moving:
+                    q_pred = dirichlet_predictor(q, lam, lam_try)
+                elif len(path) > 1:
+                    q_pred = extrapolate(path[-3:], lam_try)
+                else:
+                    q_pred = q
                 ok, q_new, its, uf, r, why = newton(q_pred, lam_try)
                 its_since_report += its
                 if not ok and q_pred is not q:  # retry without the predictor before cutting

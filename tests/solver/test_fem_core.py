@@ -1,0 +1,235 @@
+"""FE core against independent truths: shape functions, patch test, FD tangent, quadratic
+convergence, FE = material point, pull-in limit point, rigid tie + dead load."""
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from solver.fem.assembly import Assembler, Region, SparsePattern
+from solver.fem.constraints import Dirichlet, DofMap, Tie, constant, ramp
+from solver.fem.elements import ELEMENTS
+from solver.fem.mesh import graded_coordinates, layered_box
+from solver.fem.newton import NewtonOptions, Stage, solve
+from solver.homogeneous import biaxial_field, pull_in, pure_shear, uniaxial
+from solver.material import FiberDE, preset
+
+
+def box(n=(2, 2, 2), size=(1.0, 1.0, 1.0), cell_type="hexahedron20", layers=None):
+    xs = [np.linspace(0, s, k + 1) for s, k in zip(size, n, strict=True)]
+    return layered_box(xs[0], xs[1], layers or [("body", xs[2])], cell_type)
+
+
+def distort(mesh, rng, amount=0.08):
+    """Move interior nodes randomly (boundary nodes stay on the box faces)."""
+    p = mesh.points
+    lo, hi = p.min(axis=0), p.max(axis=0)
+    inner = ~(np.isclose(p, lo) | np.isclose(p, hi)).any(axis=1)
+    p[inner] += amount * rng.uniform(-1, 1, (int(inner.sum()), 3)) * (hi - lo) / 4
+    return mesh
+
+
+@pytest.mark.parametrize("cell_type", sorted(ELEMENTS))
+def test_shape_functions_partition_unity_and_gradients(cell_type, rng):
+    el = ELEMENTS[cell_type]
+    xi = rng.uniform(-1, 1, (7, 3))
+    N, dN = el.shape(xi)
+    assert np.allclose(N.sum(axis=1), 1.0)
+    assert np.allclose(dN.sum(axis=1), 0.0)
+    # Kronecker property at the nodes
+    assert np.allclose(el.shape(el.ref_nodes)[0], np.eye(el.n_nodes), atol=1e-12)
+    h = 1e-6
+    for k in range(3):
+        d = np.zeros(3)
+        d[k] = h
+        fd = (el.shape(xi + d)[0] - el.shape(xi - d)[0]) / (2 * h)
+        assert np.allclose(fd, dN[:, :, k], atol=1e-8)
+
+
+def test_layered_box_regions_and_nodes():
+    m = layered_box(
+        graded_coordinates(100.0, 10, 1.0),
+        np.linspace(0, 5, 2),
+        [("passive", np.linspace(0, 0.25, 2)), ("active", np.linspace(0.25, 0.5, 3))],
+    )
+    assert len(m.regions["passive"]) == 10 and len(m.regions["active"]) == 20
+    zc = m.points[m.cells].mean(axis=1)[:, 2]
+    assert (zc[m.regions["passive"]] < 0.25).all() and (zc[m.regions["active"]] > 0.25).all()
+    m.node_at((100.0, 2.5, 0.25))  # a mid-edge node exists at the tip mid-width
+    with pytest.raises(ValueError, match="no mesh node"):
+        m.node_at((50.3, 1.0, 0.1))
+    x = graded_coordinates(1.0, 8, 1.0)
+    assert np.diff(x)[0] < np.diff(x)[4]  # finer at the ends
+
+
+def fiber_field_regions(mesh, E=(0.0, 0.0, 9000.0)):
+    mat = preset("cotton-silicone", 30.0)
+    return {"body": Region(mesh.regions["body"], mat, np.array(E))}
+
+
+@pytest.mark.parametrize("cell_type", ["hexahedron20", "hexahedron27", "hexahedron"])
+def test_patch_test_homogeneous_deformation_is_exact(cell_type, rng):
+    mesh = distort(box(cell_type=cell_type), rng)
+    asm = Assembler(mesh, fiber_field_regions(mesh))
+    F0 = np.array([[1.15, 0.05, 0.0], [-0.03, 0.92, 0.02], [0.01, 0.0, 1.04]])
+    X = mesh.points
+    p = X.min(axis=0), X.max(axis=0)
+    bnd = mesh.nodes_where(lambda x, y, z: np.isclose(X, p[0]).any(1) | np.isclose(X, p[1]).any(1))
+    u_exact = X @ (F0 - np.eye(3)).T
+    bcs = [Dirichlet(bnd, c, ramp(0.0, u_exact[bnd, c])) for c in range(3)]
+    res = solve(asm, [Stage("patch", 2, bcs, field_scale=lambda lam: lam)])
+    assert res.status == "completed"
+    u = res.reports[-1].u
+    assert np.abs(u - u_exact).max() < 1e-10
+    F = asm.deformation_gradient(u, np.arange(mesh.n_elements))
+    assert np.abs(F - F0).max() < 1e-10
+
+
+def test_assembled_tangent_equals_fd_of_residual(rng):
+    mesh = distort(box((2, 1, 2), (4.0, 1.0, 0.5)), rng)
+    asm = Assembler(mesh, fiber_field_regions(mesh))
+    u = 0.01 * rng.standard_normal((mesh.n_nodes, 3))
+    r, _, Ke = asm.assemble(u, 1.0)
+    red = np.arange(asm.ndof)
+    K = SparsePattern(asm.edof, red, asm.ndof).matrix(Ke)
+    assert abs(K - K.T).max() < 1e-12 * abs(K).max()  # hyperelastic: symmetric
+    for _ in range(3):
+        d = rng.standard_normal(asm.ndof)
+        h = 1e-6
+        rp = asm.assemble(u + h * d.reshape(-1, 3), 1.0, tangent=False)[0]
+        rm = asm.assemble(u - h * d.reshape(-1, 3), 1.0, tangent=False)[0]
+        fd = (rp - rm) / (2 * h)
+        assert np.linalg.norm(fd - K @ d) <= 1e-6 * np.linalg.norm(fd)
+
+
+def test_reduced_pattern_equals_T_K_T(rng):
+    mesh = box((2, 1, 1))
+    asm = Assembler(mesh, fiber_field_regions(mesh))
+    clamp = mesh.nodes_where(lambda x, y, z: np.isclose(x, 0))
+    tip = mesh.nodes_where(lambda x, y, z: np.isclose(x, 1))
+    dm = DofMap.build(asm.ndof, [Dirichlet(clamp, c, constant(0.0)) for c in range(3)],
+                      [Tie(tip, 2, force_N=constant(1.0))])
+    _, _, Ke = asm.assemble(0.01 * rng.standard_normal((mesh.n_nodes, 3)), 0.5)
+    full = SparsePattern(asm.edof, np.arange(asm.ndof), asm.ndof).matrix(Ke)
+    T = sp.csr_matrix((np.ones((dm.red >= 0).sum()), (np.flatnonzero(dm.red >= 0),
+                      dm.red[dm.red >= 0])), shape=(asm.ndof, dm.n_red))
+    red = SparsePattern(asm.edof, dm.red, dm.n_red).matrix(Ke)
+    assert abs(red - T.T @ full @ T).max() < 1e-12 * abs(full).max()
+
+
+def test_quadratic_convergence_in_a_large_rotation_step():
+    """A block stretched 1.3x and rotated 90 degrees about Z in 10-degree steps (pure Newton)."""
+    mesh = box((2, 2, 2))
+    mat = FiberDE(c10=0.2, c01=0.05, bulk_modulus=20.0)
+    asm = Assembler(mesh, {"body": Region(mesh.regions["body"], mat, np.zeros(3))})
+    X = mesh.points
+    ends = mesh.nodes_where(lambda x, y, z: np.isclose(x, 0) | np.isclose(x, 1))
+
+    def target(lam, c):
+        t = np.radians(90.0) * lam
+        R = np.array([[np.cos(t), -np.sin(t), 0], [np.sin(t), np.cos(t), 0], [0, 0, 1]])
+        return ((X[ends] * [1 + 0.3 * lam, 1.0, 1.0]) @ R.T - X[ends])[:, c]
+
+    bcs = [Dirichlet(ends, c, lambda lam, c=c: target(lam, c)) for c in range(3)]
+    res = solve(asm, [Stage("rotate", 9, bcs)], NewtonOptions(chord=False))
+    assert res.status == "completed"
+    assert len({h["lam"] for h in res.history}) == 9  # no cut-back was needed
+    for lam in np.arange(1, 10) / 9:
+        e = [h["residual_norm"] / h["reference"] for h in res.history if np.isclose(h["lam"], lam)]
+        tail = [(a, b) for a, b in zip(e[:-1], e[1:], strict=True) if a < 1e-2 and b > 1e-14]
+        assert len(e) >= 3 and tail, e
+        for a, b in tail:
+            assert b <= 10.0 * a**2, e
+
+
+def homogeneous_block(mat, field=(0.0, 0.0, 0.0), n=(2, 2, 1)):
+    """Unit block with mirror planes X=0, Y=0, Z=0 (free elsewhere): states stay homogeneous."""
+    mesh = box(n)
+    asm = Assembler(mesh, {"body": Region(mesh.regions["body"], mat, np.array(field))})
+    mirrors = [
+        Dirichlet(mesh.nodes_where(lambda x, y, z, c=c: np.isclose(mesh.points[:, c], 0)), c,
+                  constant(0.0))
+        for c in range(3)
+    ]
+    return mesh, asm, mirrors
+
+
+def test_fe_uniaxial_with_fibres_equals_material_point():
+    mat = preset("cotton-silicone", 30.0)
+    mesh, asm, bcs = homogeneous_block(mat)
+    right = mesh.nodes_where(lambda x, y, z: np.isclose(x, 1))
+    bcs = bcs + [Dirichlet(right, 0, ramp(0.0, 0.25))]
+    res = solve(asm, [Stage("pull", 5, bcs)])
+    assert res.status == "completed"
+    lam = np.array([1 + r.u[right, 0].mean() for r in res.reports])
+    force = np.array([r.internal_force.reshape(-1, 3)[right, 0].sum() for r in res.reports])
+    ref = uniaxial(mat, lam)
+    assert np.allclose(force, ref.nominal_stress, rtol=1e-6)  # unit cross-section
+    corner = mesh.node_at((1, 1, 1))
+    lat = np.array([[1 + r.u[corner, 1], 1 + r.u[corner, 2]] for r in res.reports])
+    assert np.allclose(lat, ref.lateral_stretch, rtol=1e-6)
+
+
+def test_fe_free_film_under_field_equals_material_point():
+    mat = preset("silicone")
+    E3 = 0.8 * pull_in(mat).field_V_per_mm
+    mesh, asm, bcs = homogeneous_block(mat, (0.0, 0.0, E3))
+    res = solve(asm, [Stage("field", 4, bcs, field_scale=lambda lam: lam)])
+    assert res.status == "completed"
+    corner = mesh.node_at((1, 1, 1))
+    for rep in res.reports:
+        lam = 1 + rep.u[corner, 0]
+        assert np.isclose(1 + rep.u[corner, 1], lam, rtol=1e-10)  # equal-biaxial
+        E_hom, l3 = biaxial_field(mat, [lam])
+        assert E_hom[0] == pytest.approx(rep.field_scale * E3, rel=1e-6)
+        assert 1 + rep.u[corner, 2] == pytest.approx(l3[0], rel=1e-6)
+
+
+def test_voltage_controlled_film_ends_at_the_pull_in_limit_point():
+    mat = FiberDE(c10=0.1, c01=0.0, eps_r=4.0)
+    p = pull_in(mat)
+    mesh, asm, bcs = homogeneous_block(mat, (0.0, 0.0, 1.3 * p.field_V_per_mm), n=(1, 1, 1))
+    res = solve(asm, [Stage("field", 4, bcs, field_scale=lambda lam: lam,
+                            values=lambda lam: {"field": lam * 1.3 * p.field_V_per_mm})],
+                NewtonOptions(min_increment=1e-4))
+    assert res.status == "limit_point"
+    assert "no equilibrium beyond" in res.message
+    last = res.reports[-1]  # every converged report is kept
+    assert last.field_scale * 1.3 < 1.0
+    # the last converged state is within 2 % of the homogeneous pull-in field
+    lam_stop = float(res.message.split("load factor ")[1].split()[0])
+    assert lam_stop * 1.3 == pytest.approx(1.0, abs=0.02)
+
+
+def test_rigid_tie_with_dead_load_reproduces_homogeneous_pure_shear():
+    mat = preset("vhb4905")
+    T, W, H = 0.5, 1.0, 1.0
+    mesh = box((1, 1, 1), (W, H, T))
+    asm = Assembler(mesh, {"body": Region(mesh.regions["body"], mat, np.array([0, 0, 2000.0 / T]))})
+    X = mesh.points
+    xface = mesh.nodes_where(lambda x, y, z: np.isclose(x, 0) | np.isclose(x, W))
+    top = mesh.nodes_where(lambda x, y, z: np.isclose(y, H))
+    bottom = mesh.nodes_where(lambda x, y, z: np.isclose(y, 0))
+    z0 = mesh.nodes_where(lambda x, y, z: np.isclose(z, 0))
+    hold = [
+        Dirichlet(xface, 0, ramp(0.0, (2.0 - 1.0) * X[xface, 0])),
+        Dirichlet(top, 1, constant(0.0)),
+        Dirichlet(z0, 2, constant(0.0)),
+    ]
+    sep = -(2.36 - 1.0) * H
+    st1 = Stage("prestretch", 4, hold, ties=[Tie(bottom, 1, displacement_mm=ramp(0.0, sep))])
+
+    def st2(reports):
+        P1 = reports[-1].internal_force.reshape(-1, 3)[bottom, 1].sum()
+        hold2 = [Dirichlet(b.nodes, b.component, constant(b.value_mm(1.0))) for b in hold]
+        return Stage("voltage", 4, hold2, ties=[Tie(bottom, 1, force_N=constant(P1))],
+                     field_scale=lambda lam: lam)
+
+    res = solve(asm, [st1, st2])
+    assert res.status == "completed"
+    volt = [r for r in res.reports if r.stage == "voltage"]
+    V = np.array([r.field_scale * 2000.0 for r in volt])
+    stretch = np.array([(H - r.u[bottom[0], 1]) / H for r in volt])
+    hom = pure_shear(mat, 2.0, 2.36, voltage_V=V, thickness_mm=T, width_mm=W)
+    assert np.allclose(stretch, hom.stretch_vertical, rtol=1e-6)
+    P1 = res.reports[3].internal_force.reshape(-1, 3)[bottom, 1].sum()
+    assert abs(P1) == pytest.approx(hom.dead_load_N * W / W, rel=1e-6)
