@@ -201,32 +201,29 @@ class FiberDE:
         if not tangent:
             return S, None
 
-        Ii = _sym_product(np.broadcast_to(I3, C.shape))
-        ICi = _sym_product(Ci)
-        CiCi = _outer(Ci, Ci)
+        # dS/dC collected by tensor structure (one pass, few 4th-order temporaries):
+        #   dS = X (x) C^-1 + C^-1 (x) Y + s I_{C^-1} + k (I (x) I - I^sym) + c_b B + fibres,
+        # I_{C^-1} = 1/2 (Ci_ik Ci_jl + Ci_il Ci_jk), B = the symmetrised Ci (x) b (x) b term.
+        a1 = 2 * self.c10 * Jm23  # isochoric C10 part
+        k2 = 2 * self.c01 * Jm43  # isochoric C01 part
         Ib = np.broadcast_to(I3, C.shape)
-        J4 = Je[..., None, None]
-        # dS/dC of each part (then x2)
-        d_iso1 = (2 * self.c10 * Jm23[..., None, None]) * (
-            -_outer(G1, Ci) / 3 - _outer(Ci, Ib) / 3 + I1e[..., None, None] / 3 * ICi
-        )
-        d_iso2 = (2 * self.c01 * Jm43[..., None, None]) * (
-            -2 / 3 * _outer(G2, Ci)
-            + _outer(Ib, Ib)
-            - Ii
-            - 2 / 3 * _outer(Ci, I1e * Ib - C)
-            + 2 / 3 * I2e[..., None, None] * ICi
-        )
-        d_vol = self.bulk * ((2 * J4 - 1) * J4 / 2 * CiCi - J4 * (J4 - 1) * ICi)
-        d_el = (-self.eps * J4) * (
-            0.5 * _outer(0.5 * q * Ci - bb, Ci)
-            - 0.5 * _outer(Ci, bb)
-            - 0.5 * q[..., None, None] * ICi
-            + 0.5 * _sym_vec_product(Ci, b)
-        )
-        dS = d_iso1 + d_iso2 + d_vol + d_el
+        vol = self.bulk * Je
+        elJ = self.eps * Je
+        X = -a1 / 3 * G1 - 2 / 3 * k2 * G2 + vol * (2 * Je - 1) / 2 * Ci
+        Y = -a1 / 3 * Ib - 2 / 3 * k2 * (I1e * Ib - C)
+        sc = a1 * I1e / 3 + 2 / 3 * k2 * I2e - vol * (Je - 1)
+        electric = bool(np.any(E))
+        if electric:
+            X = X - elJ / 2 * (0.5 * q * Ci - bb)
+            Y = Y + elJ / 2 * bb
+            sc = sc + elJ * q / 2
+        dS = _outer(X, Ci) + _outer(Ci, Y) + sc[..., None, None] * _sym_product(Ci)
+        if self.c01:
+            dS += k2[..., None, None] * (_outer(Ib, Ib) - _sym_product(Ib))
+        if electric:
+            dS -= (elJ / 2)[..., None, None] * _sym_vec_product(Ci, b)
         for AA, _If, _d1, d2 in fib:
-            dS = dS + 2 * d2[..., None, None, None, None] * _outer(AA, AA)
+            dS += 2 * d2[..., None, None, None, None] * _outer(AA, AA)
         return S, 2 * dS
 
     def cauchy(self, F: np.ndarray, E: np.ndarray | None = None) -> np.ndarray:
