@@ -1,0 +1,163 @@
+"""table.csv and the plots, from hand-made result dicts (test data, see handmade_results.py)."""
+
+import csv
+import sys
+import types
+
+import numpy as np
+import pytest
+from handmade_results import bilayer_steps, handmade_outcome
+
+from studies.plots import angle_label, write_plots
+from studies.store import CaseOutcome
+from studies.table import write_table
+
+PATHS = ["active.fiber_angle_deg", "loading.tip"]
+
+
+def bilayer_outcomes(tip, angles=(0.0, 45.0, 90.0), n=4):
+    out = []
+    for a in angles:
+        active = {} if a is None else {"fiber_angle_deg": a}
+        case = {"active": active, "loading": {"voltage_V": 1000.0 * n, "increments": n, "tip": tip}}
+        label = "no fibres" if a is None else f"fiber_angle_deg={a:g} tip={tip}"
+        params = {"active.fiber_angle_deg": a, "loading.tip": tip}
+        out.append(
+            handmade_outcome(label, case, bilayer_steps(n, tip, 1 + (a or 0) / 90), params=params)
+        )
+    return out
+
+
+def read(path):
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_one_row_per_case_and_step_and_one_for_a_case_without_steps(tmp_path):
+    outcomes = bilayer_outcomes("free", n=4) + bilayer_outcomes("blocked", (None,), n=2)
+    failed = handmade_outcome(
+        "failed one",
+        {"active": {"fiber_angle_deg": 30.0}},
+        [],
+        status="failed",
+        message="Newton did not converge",
+        params={"active.fiber_angle_deg": 30.0, "loading.tip": "free"},
+    )
+    crashed = CaseOutcome(
+        "crashed",
+        {"active.fiber_angle_deg": 15.0, "loading.tip": "free"},
+        failed.case,
+        "h",
+        None,
+        error="BrokenProcessPool: worker died",
+    )
+    path = write_table([*outcomes, failed, crashed], tmp_path / "table.csv", PATHS)
+    rows = read(path)
+    assert len(rows) == 3 * 4 + 2 + 1 + 1
+    header = list(rows[0])
+    assert header[:7] == ["case", "case_hash", "problem", *PATHS, "status", "message"]
+    assert header[7:] == [
+        "step",
+        "voltage_V",
+        "tip_ux_mm",
+        "tip_uz_mm",
+        "newton_iterations",
+        "blocking_force_N",
+    ]
+    first = rows[0]
+    assert first["active.fiber_angle_deg"] == "0.0" and first["step"] == "1"
+    assert float(first["voltage_V"]) == 1000.0 and first["blocking_force_N"] == ""
+    blocked = [r for r in rows if r["loading.tip"] == "blocked"]
+    assert [r["active.fiber_angle_deg"] for r in blocked] == ["", ""]  # no fibres: empty
+    assert blocked[1]["tip_uz_mm"] == "" and float(blocked[1]["blocking_force_N"]) == 8e-5
+    assert rows[-2]["status"] == "failed" and rows[-2]["step"] == ""
+    assert rows[-2]["message"] == "Newton did not converge"
+    assert rows[-1]["status"] == "error" and "worker died" in rows[-1]["message"]
+    assert {r["case_hash"] for r in rows[:12]} == {o.hash for o in outcomes[:3]}
+    assert not [p for p in tmp_path.iterdir() if ".tmp-" in p.name]
+
+
+def is_png(path):
+    return path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and path.stat().st_size > 5000
+
+
+def test_bilayer_plots_per_angle_and_against_angle(tmp_path):
+    free = bilayer_outcomes("free", (None, 0.0, 15.0, 30.0, 90.0))
+    blocked = bilayer_outcomes("blocked", (None, 0.0, 45.0, 90.0))
+    files = write_plots(free + blocked, tmp_path, "t")
+    names = sorted(p.name for p in files)
+    assert names == [
+        "blocking-force-vs-angle.png",
+        "blocking-force-vs-voltage.png",
+        "tip-deflection-vs-angle.png",
+        "tip-deflection-vs-voltage.png",
+    ]
+    assert all(is_png(p) for p in files)
+
+
+def test_few_angles_give_no_against_angle_plot_and_no_results_no_plots(tmp_path):
+    files = write_plots(bilayer_outcomes("free", (None, 90.0)), tmp_path / "a")
+    assert [p.name for p in files] == ["tip-deflection-vs-voltage.png"]
+    assert write_plots(bilayer_outcomes("free", ())[:0], tmp_path / "b") == []
+
+
+def test_pure_shear_plot(tmp_path):
+    steps = [
+        {"voltage_V": 1000.0 * i, "stretch_vertical": 2.36 + 0.1 * i * i, "dead_load_N": 0.3}
+        for i in range(6)
+    ]
+    o = handmade_outcome("base", {"problem": "pure_shear"}, steps, status="limit_point")
+    files = write_plots([o], tmp_path)
+    assert [p.name for p in files] == ["pure-shear-stretch-vs-voltage.png"] and is_png(files[0])
+
+
+def tensile_outcomes():
+    out = []
+    for a in (0.0, 15.0, 30.0, 45.0):
+        lam = np.linspace(1.05, 1.3, 6)
+        steps = [
+            {
+                "stretch": float(x),
+                "nominal_stress_MPa": float(0.5 * (x - 1) * (1 + a / 10)),
+                "force_N": 1.0,
+            }
+            for x in lam
+        ]
+        case = {"problem": "tensile", "material": {"fiber_angle_deg": a}}
+        out.append(
+            handmade_outcome(
+                f"fiber_angle_deg={a:g}", case, steps, params={"material.fiber_angle_deg": a}
+            )
+        )
+    return out
+
+
+def test_tensile_plot_without_the_homogeneous_module(tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "solver.homogeneous", None)  # import fails
+    files = write_plots(tensile_outcomes(), tmp_path)
+    assert [p.name for p in files] == ["tensile-stress-vs-stretch.png"] and is_png(files[0])
+
+
+def test_tensile_plot_draws_the_homogeneous_overlays_when_available(tmp_path, monkeypatch):
+    calls = []
+
+    def uniaxial(mat, stretch):  # a stand-in module for the overlay code path (test data)
+        calls.append(("exact", mat.fiber_angle_deg))
+        return types.SimpleNamespace(nominal_stress=np.asarray(stretch) - 1.0)
+
+    def uniaxial_eq47(mat, stretch):
+        calls.append(("eq47", mat.fiber_angle_deg))
+        return 1.1 * (np.asarray(stretch) - 1.0)
+
+    fake = types.ModuleType("solver.homogeneous")
+    fake.uniaxial, fake.uniaxial_eq47 = uniaxial, uniaxial_eq47
+    monkeypatch.setitem(sys.modules, "solver.homogeneous", fake)
+    write_plots(tensile_outcomes(), tmp_path)
+    assert sorted(calls) == sorted((k, a) for k in ("exact", "eq47") for a in (0, 15, 30, 45))
+
+
+@pytest.mark.parametrize(
+    "angle, text", [(None, "no fibres"), (0.0, "0°"), (90.0, "90°"), (15.0, "±15°")]
+)
+def test_angle_labels(angle, text):
+    assert angle_label(angle) == text
