@@ -1,0 +1,123 @@
+"""``frde sweep``: run a study file (resumable), then write ``table.csv`` and the plots."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+from typing import TextIO
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "sweep",
+        help="run a parameter study (resumable) and write a CSV table and plots",
+        description="Run every case of a study file that the output directory does not hold "
+        "yet, in local worker processes, then write table.csv and PNG plots there. A study "
+        "shipped with frde can be named without a path, e.g. 'frde sweep quickstart.toml'.",
+    )
+    p.add_argument("study", help="the study file (TOML)")
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="local worker processes (default: the number of CPUs, at most the cases to run)",
+    )
+    p.add_argument("--out", default=None, help="output directory (default: frde-out/<study name>)")
+    p.add_argument("--dask", metavar="ADDRESS", default=None, help="a Dask scheduler address")
+    p.add_argument("--no-fields", action="store_true", help="do not write the HDF5 fields")
+    p.add_argument("--retry-failed", action="store_true", help="rerun cases that failed")
+    p.add_argument("--list", action="store_true", help="list the cases and exit (no solving)")
+    p.add_argument("--quiet", action="store_true", help="no progress display")
+    p.set_defaults(func=run)
+
+
+class TextProgress:
+    """A plain-text progress bar on a stream: one updating line on a terminal, else one
+    line per finished case (so logs stay readable)."""
+
+    def __init__(self, stream: TextIO = sys.stderr, width: int = 24):
+        self.stream, self.width = stream, width
+        self.tty = stream.isatty()
+
+    def _bar(self, done: int, total: int) -> str:
+        filled = self.width * done // max(total, 1)
+        return f"[{'#' * filled}{'.' * (self.width - filled)}] {done}/{total}"
+
+    def __call__(self, ev) -> None:
+        if ev.kind == "start":
+            todo = ev.total - ev.done
+            msg = f"{ev.total} cases: {ev.done} already done, {todo} to run"
+            self.stream.write(msg + "\n")
+        elif ev.kind == "done" or (ev.kind == "submit" and self.tty):
+            now = f"running: {', '.join(ev.running)}" if ev.running else ""
+            last = f"{ev.label}: {ev.status}" if ev.kind == "done" else f"started {ev.label}"
+            line = f"{self._bar(ev.done, ev.total)} {ev.seconds:6.0f} s  {last}"
+            if self.tty:
+                cols = os.get_terminal_size(self.stream.fileno()).columns
+                self.stream.write("\r" + f"{line}  {now}"[: cols - 1].ljust(cols - 1))
+            else:
+                self.stream.write(line + "\n")
+        elif ev.kind == "finish":
+            self.stream.write(("\n" if self.tty else "") + f"finished in {ev.seconds:.0f} s\n")
+        self.stream.flush()
+
+
+def _print_errors(exc) -> None:
+    print(f"frde sweep: error in the study file: {len(exc.errors)} problem(s)", file=sys.stderr)
+    for e in exc.errors:
+        print(f"  {e['field']}: {e['message']}", file=sys.stderr)
+
+
+def run(args: argparse.Namespace) -> int:
+    from studies.spec import StudyError, expand, load_study
+
+    try:
+        study = load_study(args.study)
+    except StudyError as exc:
+        _print_errors(exc)
+        return 2
+    if args.workers is not None and not 1 <= args.workers <= 1024:
+        raise ValueError(f"--workers (= {args.workers}) must be in [1, 1024]")
+    if args.dask:
+        print(
+            "frde sweep: error: --dask is not yet available; run with local --workers",
+            file=sys.stderr,
+        )
+        return 2
+    if args.list:
+        for i, c in enumerate(expand(study), start=1):
+            print(f"{i:4d}  {c.label}")
+        return 0
+
+    from studies.sweep import SolverUnavailable, run_study
+
+    out = Path(args.out) if args.out else Path("frde-out") / study.name
+    workers = args.workers or os.cpu_count() or 1
+    progress = None if args.quiet else TextProgress()
+    try:
+        report = run_study(
+            study,
+            out,
+            workers=workers,
+            progress=progress,
+            fields=not args.no_fields,
+            retry_failed=args.retry_failed,
+        )
+    except SolverUnavailable as exc:
+        print(f"frde sweep: error: {exc}", file=sys.stderr)
+        return 1
+    counts = ", ".join(f"{n} {status}" for status, n in sorted(report.counts.items()))
+    print(
+        f"{study.name}: {len(report.outcomes)} cases ({counts}); {report.solved} solved now, "
+        f"{report.skipped} already done"
+    )
+    print(f"table: {report.table}")
+    for p in report.plots:
+        print(f"plot:  {p}")
+    for o in report.outcomes:
+        if o.status not in ("completed", "limit_point"):
+            msg = o.error or (o.result or {}).get("message", "")
+            print(f"  {o.label}: {o.status}: {msg}", file=sys.stderr)
+    return 0 if report.ok else 1

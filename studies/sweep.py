@@ -1,0 +1,260 @@
+"""Running a study: every case not yet in the result store, on an executor, then table and plots.
+
+The executor is anything with ``submit(fn, *args) -> concurrent.futures.Future``: by default a
+local ``ProcessPoolExecutor`` (spawn context, so workers start clean and never inherit a
+half-initialised parent), and ``distributed.Client(address).get_executor()`` on the same code
+path. The task (``solve_task``) is a top-level function of plain arguments (the case as JSON
+data, its hash, the output directory), so it pickles for either. It is idempotent: it commits
+its result by hash with an atomic rename, and the parent commits the returned result again if
+the worker's file system is not the parent's (a Dask worker elsewhere). Crashes of a task (an
+exception, a killed worker process) are reported but never stored, so a rerun retries them.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import contextlib
+import multiprocessing
+import os
+import shutil
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from solver.case import case_hash, parse_case
+from studies.plots import write_plots
+from studies.spec import Study, expand, param_paths
+from studies.store import CaseOutcome, ResultStore
+from studies.table import write_table
+
+
+class SolverUnavailable(RuntimeError):
+    """The solver entry point (``solver.run``) cannot be imported in this installation."""
+
+
+def _solver_run():
+    try:
+        import solver.run as run
+    except ImportError as exc:
+        raise SolverUnavailable(
+            f"the solver entry point solver.run is not available ({exc}); cannot run studies"
+        ) from None
+    return run
+
+
+def resolved_hash(case: Any) -> tuple[Any, str]:
+    """The case with defaults filled in by the solver (e.g. the default mesh) and its hash."""
+    resolved = _solver_run().resolve_case(case)
+    return resolved, case_hash(resolved)
+
+
+@dataclass
+class Progress:
+    """One event of a sweep, passed to the ``progress`` callback.
+
+    ``kind``: "start" (the plan is known), "skip" (already stored), "submit", "done" (a case
+    finished; ``status`` says how), "finish" (all done; table and plots written).
+    """
+
+    kind: str
+    done: int
+    total: int
+    label: str = ""
+    status: str = ""
+    running: list[str] = field(default_factory=list)
+    seconds: float = 0.0
+
+
+@dataclass
+class SweepReport:
+    outcomes: list[CaseOutcome]
+    table: Path
+    plots: list[Path]
+    solved: int  # cases run this time
+    skipped: int  # cases found in the store
+
+    @property
+    def counts(self) -> dict[str, int]:
+        out: dict[str, int] = {}
+        for o in self.outcomes:
+            out[o.status] = out.get(o.status, 0) + 1
+        return out
+
+    @property
+    def ok(self) -> bool:
+        return all(o.status in ("completed", "limit_point") for o in self.outcomes)
+
+
+def solve_task(case_data: dict[str, Any], case_key: str, out_dir: str, fields: bool) -> dict:
+    """Solve one case in a worker and commit its result to the store; returns the result."""
+    run = _solver_run()
+    store = ResultStore(out_dir)
+    partial = store.partial_dir(case_key) if fields else None
+    fields_path = partial / f"{case_key}.h5" if partial is not None else None
+    try:
+        result = run.solve_case(parse_case(case_data), fields_path=fields_path)
+        store.put(case_key, result, partial)
+    finally:
+        if partial is not None and partial.exists():
+            shutil.rmtree(partial, ignore_errors=True)
+    return result
+
+
+@contextlib.contextmanager
+def _single_threaded_children(workers: int) -> Iterator[None]:
+    """With several worker processes, keep each one's BLAS/OpenMP to one thread (they are
+    read at start-up by the spawned children; the parent's own settings are restored)."""
+    names = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+    saved = {n: os.environ.get(n) for n in names}
+    if workers > 1:
+        for n in names:
+            os.environ.setdefault(n, "1")
+    try:
+        yield
+    finally:
+        for n, v in saved.items():
+            if v is None:
+                os.environ.pop(n, None)
+            else:
+                os.environ[n] = v
+
+
+class _Runner:
+    """Submits the not-yet-done cases and records each as it ends."""
+
+    def __init__(
+        self,
+        store: ResultStore,
+        todo: dict[str, list[CaseOutcome]],
+        total: int,
+        report: Callable[[Progress], None],
+        fields: bool,
+    ):
+        self.store, self.todo, self.total, self.report, self.fields = (
+            store,
+            todo,
+            total,
+            report,
+            fields,
+        )
+        self.done = total - sum(len(group) for group in todo.values())
+        self.labels = {key: group[0].label for key, group in todo.items()}
+        self.running: dict[cf.Future, str] = {}
+        self.t0 = time.monotonic()
+        report(Progress("start", self.done, total))
+
+    @property
+    def elapsed(self) -> float:
+        return time.monotonic() - self.t0
+
+    def _event(self, kind: str, key: str) -> None:
+        running = [self.labels[k] for k in self.running.values()]
+        status = self.todo[key][0].status if kind == "done" else ""
+        self.report(
+            Progress(kind, self.done, self.total, self.labels[key], status, running, self.elapsed)
+        )
+
+    def _finished(self, key: str, fut: cf.Future) -> None:
+        try:
+            result, error = fut.result(), None
+        except Exception as exc:  # a crash of the task, not a solver status: not stored
+            result, error = None, f"{type(exc).__name__}: {exc}"
+        if result is not None and self.store.get(key) is None:  # the worker wrote elsewhere
+            self.store.put(key, result)
+        for o in self.todo[key]:
+            o.result = None if result is None else (self.store.get(key) or result)
+            o.error = error
+        self.done += len(self.todo[key])
+        self._event("done", key)
+
+    def run(self, pool: cf.Executor, limit: int | None) -> None:
+        """Keep at most ``limit`` cases in flight (so "running" is true of a local pool; an
+        external executor gets them all and schedules them itself); on any interruption,
+        cancel what has not started."""
+        queue = list(self.todo)
+        try:
+            while queue or self.running:
+                while queue and (limit is None or len(self.running) < limit):
+                    key = queue.pop(0)
+                    data = self.todo[key][0].case.model_dump(mode="json")
+                    fut = pool.submit(solve_task, data, key, str(self.store.root), self.fields)
+                    self.running[fut] = key
+                    self._event("submit", key)
+                ended, _ = cf.wait(self.running, return_when=cf.FIRST_COMPLETED)
+                for fut in ended:
+                    self._finished(self.running.pop(fut), fut)
+        except BaseException:
+            for fut in self.running:
+                fut.cancel()
+            raise
+
+
+def local_executor(workers: int) -> cf.ProcessPoolExecutor:
+    return cf.ProcessPoolExecutor(
+        max_workers=workers, mp_context=multiprocessing.get_context("spawn")
+    )
+
+
+def plan(study: Study, out_dir: str | Path) -> list[CaseOutcome]:
+    """The study's cases with their hashes and any results already stored (no solving)."""
+    store = ResultStore(out_dir)
+    outcomes = []
+    for label, params, case in expand(study):
+        resolved, key = resolved_hash(case)
+        outcomes.append(CaseOutcome(label, params, resolved, key, store.get(key)))
+    return outcomes
+
+
+def run_study(
+    study: Study,
+    out_dir: str | Path,
+    *,
+    workers: int = 1,
+    executor: cf.Executor | None = None,
+    progress: Callable[[Progress], None] | None = None,
+    fields: bool = True,
+    retry_failed: bool = False,
+) -> SweepReport:
+    """Run every case of ``study`` that ``out_dir`` does not hold yet, then write
+    ``table.csv``, ``study.json`` and the plots there. ``executor`` replaces the local
+    process pool (it is not shut down here); cases with the same hash are solved once."""
+    report = progress or (lambda event: None)
+    store = ResultStore(out_dir)
+    store.clean_stale()
+    outcomes = plan(study, out_dir)
+    if retry_failed:
+        for o in outcomes:
+            if o.status == "failed":
+                o.result = None
+    todo: dict[str, list[CaseOutcome]] = {}  # hash -> the cases that share it
+    for o in outcomes:
+        if o.result is None:
+            todo.setdefault(o.hash, []).append(o)
+        else:
+            o.skipped = True
+    runner = _Runner(store, todo, len(outcomes), report, fields)
+    for o in outcomes:
+        if o.skipped:
+            report(Progress("skip", runner.done, runner.total, o.label, o.status))
+    if todo and executor is None:
+        n = max(1, min(workers, len(todo)))
+        with _single_threaded_children(n):
+            pool = local_executor(n)
+            try:
+                runner.run(pool, limit=n)
+            except BaseException:  # Ctrl-C, a store error: do not wait for running solves
+                pool.shutdown(wait=False, cancel_futures=True)
+                raise
+            pool.shutdown(wait=True)
+    elif todo:
+        runner.run(executor, limit=None)
+
+    store.write_manifest(study.name, outcomes)
+    table = write_table(outcomes, store.root / "table.csv", param_paths(study))
+    plots = write_plots(outcomes, store.root, study.name)
+    solved = sum(len(v) for v in todo.values())
+    sweep = SweepReport(outcomes, table, plots, solved=solved, skipped=len(outcomes) - solved)
+    report(Progress("finish", runner.done, runner.total, seconds=runner.elapsed))
+    return sweep
