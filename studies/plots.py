@@ -116,8 +116,8 @@ def _vs_angle(ax, outcomes, y, scale) -> int:
     pts.sort(key=lambda t: t[0])
     volts = sorted({round(v) for _, v, *_ in pts})
     ax.plot([a for a, *_ in pts], [v for _, _, v, _ in pts], "-o", ms=4, label="fibres at ±θ")
-    for _, _, v, o in refs:
-        ax.axhline(v, ls="--", color="0.4", label=o.label)
+    for (_, _, v, o), ls in zip(refs, ["--", ":", "-."] * len(refs), strict=False):
+        ax.axhline(v, ls=ls, color="0.35", label=o.label)
     ax.set_xlabel("fibre angle θ (deg)")
     ax.set_ylabel("blocking force (mN)" if y == "blocking_force_N" else "tip deflection u_z (mm)")
     ax.set_xticks(np.arange(0, 91, 15))
