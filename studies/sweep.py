@@ -19,6 +19,7 @@ import os
 import shutil
 import time
 from collections.abc import Callable, Iterator
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -122,7 +123,8 @@ def _single_threaded_children(workers: int) -> Iterator[None]:
 
 
 class _Runner:
-    """Submits the not-yet-done cases and records each as it ends."""
+    """Submits the not-yet-done cases and records each as it ends. ``task`` is called in
+    the workers as ``task(case_data, hash, out_dir, fields) -> result``."""
 
     def __init__(
         self,
@@ -131,17 +133,14 @@ class _Runner:
         total: int,
         report: Callable[[Progress], None],
         fields: bool,
+        task: Callable = solve_task,
     ):
-        self.store, self.todo, self.total, self.report, self.fields = (
-            store,
-            todo,
-            total,
-            report,
-            fields,
-        )
+        self.store, self.todo, self.total, self.report = store, todo, total, report
+        self.fields, self.task = fields, task
         self.done = total - sum(len(group) for group in todo.values())
         self.labels = {key: group[0].label for key, group in todo.items()}
         self.running: dict[cf.Future, str] = {}
+        self.broken: dict[cf.Future, str] = {}
         self.t0 = time.monotonic()
         report(Progress("start", self.done, total))
 
@@ -169,26 +168,76 @@ class _Runner:
         self.done += len(self.todo[key])
         self._event("done", key)
 
-    def run(self, pool: cf.Executor, limit: int | None) -> None:
-        """Keep at most ``limit`` cases in flight (so "running" is true of a local pool; an
-        external executor gets them all and schedules them itself); on any interruption,
-        cancel what has not started."""
+    def run(self, executor: cf.Executor | None, workers: int) -> None:
+        """Without an executor: a local pool of ``workers`` processes with at most that many
+        cases in flight (so "running" is true), and a fresh pool whenever a worker process
+        dies. A death fails every case in flight; unless the case ran alone, each is then
+        rerun alone, so only the one that kills its worker is reported (as an error). An
+        external executor gets every case at once and manages its own workers. On any
+        interruption, cancel what has not started."""
+        own = executor is None
+        limit = max(1, min(workers, len(self.todo))) if own else None
         queue = list(self.todo)
-        try:
-            while queue or self.running:
-                while queue and (limit is None or len(self.running) < limit):
-                    key = queue.pop(0)
-                    data = self.todo[key][0].case.model_dump(mode="json")
-                    fut = pool.submit(solve_task, data, key, str(self.store.root), self.fields)
-                    self.running[fut] = key
-                    self._event("submit", key)
-                ended, _ = cf.wait(self.running, return_when=cf.FIRST_COMPLETED)
-                for fut in ended:
-                    self._finished(self.running.pop(fut), fut)
-        except BaseException:
-            for fut in self.running:
-                fut.cancel()
-            raise
+        suspects: set[str] = set()  # took part in a pool breakage: run alone next time
+        with _single_threaded_children(limit or 1):
+            pool = local_executor(limit) if own else executor
+            try:
+                while queue or self.running:
+                    broken = False
+                    while queue and self._may_submit(queue[0], limit, suspects):
+                        key = queue[0]
+                        data = self.todo[key][0].case.model_dump(mode="json")
+                        try:
+                            fut = pool.submit(
+                                self.task, data, key, str(self.store.root), self.fields
+                            )
+                        except BrokenProcessPool:
+                            broken = True
+                            break
+                        queue.pop(0)
+                        self.running[fut] = key
+                        self._event("submit", key)
+                    if not broken:
+                        ended, _ = cf.wait(self.running, return_when=cf.FIRST_COMPLETED)
+                        broken = self._collect(ended, own)
+                    if broken and own:
+                        cf.wait(self.running)  # the others in flight fail at once too
+                        self._collect(list(self.running), own)
+                        victims = [(f, k) for f, k in self.broken.items()]
+                        self.broken.clear()
+                        if len(victims) == 1:  # it ran alone: it killed its worker
+                            self._finished(victims[0][1], victims[0][0])
+                        else:
+                            suspects.update(k for _, k in victims)
+                            queue[:0] = [k for _, k in victims]
+                        pool.shutdown(wait=False, cancel_futures=True)
+                        pool = local_executor(limit)
+            except BaseException:  # Ctrl-C, a store error: do not wait for running solves
+                for fut in self.running:
+                    fut.cancel()
+                if own:
+                    pool.shutdown(wait=False, cancel_futures=True)
+                raise
+            if own:
+                pool.shutdown(wait=True)
+
+    def _may_submit(self, key: str, limit: int | None, suspects: set[str]) -> bool:
+        if any(k in suspects for k in self.running.values()):
+            return False
+        if key in suspects:
+            return not self.running
+        return limit is None or len(self.running) < limit
+
+    def _collect(self, ended, own: bool) -> bool:
+        """Record the ended futures, except those a dead local worker took down with it
+        (kept in ``self.broken`` for ``run`` to decide). Returns whether the pool broke."""
+        for fut in ended:
+            key = self.running.pop(fut)
+            if own and not fut.cancelled() and isinstance(fut.exception(), BrokenProcessPool):
+                self.broken[fut] = key
+            else:
+                self._finished(key, fut)
+        return bool(self.broken)
 
 
 def local_executor(workers: int) -> cf.ProcessPoolExecutor:
@@ -238,18 +287,8 @@ def run_study(
     for o in outcomes:
         if o.skipped:
             report(Progress("skip", runner.done, runner.total, o.label, o.status))
-    if todo and executor is None:
-        n = max(1, min(workers, len(todo)))
-        with _single_threaded_children(n):
-            pool = local_executor(n)
-            try:
-                runner.run(pool, limit=n)
-            except BaseException:  # Ctrl-C, a store error: do not wait for running solves
-                pool.shutdown(wait=False, cancel_futures=True)
-                raise
-            pool.shutdown(wait=True)
-    elif todo:
-        runner.run(executor, limit=None)
+    if todo:
+        runner.run(executor, workers)
 
     store.write_manifest(study.name, outcomes)
     table = write_table(outcomes, store.root / "table.csv", param_paths(study))
