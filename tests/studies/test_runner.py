@@ -28,9 +28,7 @@ def test_a_worker_death_fails_only_the_case_that_caused_it(tmp_path):
     runner.run(None, workers=2)
     status = {group[0].label: group[0].status for group in todo.values()}
     assert status == {"a0": "completed", "a45": "error", "a60": "completed", "a90": "completed"}
-    assert (
-        "BrokenProcessPool"
-        in todo[next(iter(k for k in todo if "a45" in todo[k][0].label))][0].error
-    )
+    (killer,) = [group[0] for group in todo.values() if group[0].label == "a45"]
+    assert "BrokenProcessPool" in killer.error and not store.is_done(killer.hash)
     assert sum(store.is_done(k) for k in todo) == 3
     assert [e.done for e in events if e.kind == "done"] == [1, 2, 3, 4]
