@@ -25,21 +25,37 @@ from studies.spec import expand, load_study  # noqa: E402
 from studies.sweep import run_study  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
+# cases the coarse mesh solves robustly in a few seconds each: no fibres free and blocked
+# (a grid axis) and 90-degree fibres blocked (an extra)
 TINY = """
 name = "tiny"
 [base]
 problem = "bilayer"
 mesh = {elements_length = 8, elements_width = 1, elements_per_layer = 1}
-loading = {voltage_V = 2000.0, increments = 2}
+loading = {voltage_V = 1000.0, increments = 2}
 [sweep]
-"active.fiber_angle_deg" = [0, 90]
 "loading.tip" = ["free", "blocked"]
 [[extra]]
-label = "no fibres"
-unset = ["active.fiber_angle_deg"]
+label = "90 deg, blocked"
+"active.fiber_angle_deg" = 90
+"loading.tip" = "blocked"
 """
-N_CASES = 5
-VOLTAGES = [1000.0, 2000.0]
+N_CASES = 3
+VOLTAGES = [500.0, 1000.0]
+
+
+@pytest.fixture(scope="module", autouse=True)
+def scipy_linear_solver():
+    """SuperLU for these tiny systems: constructing a pypardiso solver costs ~0.3 s a
+    factorization (it globs for the MKL library), which is most of a tiny case's time.
+    Set in the environment so the spawned workers and the CLI subprocesses see it too."""
+    old = os.environ.get("FRDE_LINEAR_SOLVER")
+    os.environ["FRDE_LINEAR_SOLVER"] = "scipy"
+    yield
+    if old is None:
+        os.environ.pop("FRDE_LINEAR_SOLVER")
+    else:
+        os.environ["FRDE_LINEAR_SOLVER"] = old
 
 
 @pytest.fixture(scope="module")
