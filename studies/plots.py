@@ -9,9 +9,9 @@ Which plots appear depends on what the study's cases are:
   ``blocking-force-vs-angle.png`` at each case's highest reported voltage (no-fibre cases as
   dashed horizontal lines);
 - pure shear: ``pure-shear-stretch-vs-voltage.png``;
-- tensile: ``tensile-stress-vs-stretch.png``, the FE gauge stress per angle beside the exact
-  homogeneous uniaxial state and the paper's Eq. 47 (from ``solver.homogeneous``; that overlay
-  is left out, and the plot says so, when the module is not available).
+- tensile: ``tensile-stress-vs-stretch.png``, one panel per angle: the FE gauge stress beside
+  the exact homogeneous uniaxial state and the paper's Eq. 47 (from ``solver.homogeneous``;
+  that overlay is left out, and the plot says so, when the module is not available).
 
 Only cases with at least one reported step are drawn; a curve that ended at a limit point is
 marked with an ``x`` at its last step.
@@ -81,7 +81,7 @@ def _sorted_by_angle(outcomes: list[CaseOutcome]) -> list[CaseOutcome]:
 def _figure(ncols: int = 1):
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(6.4 * ncols, 4.6), layout="constrained")
+    fig = Figure(figsize=((6.4 if ncols <= 2 else 4.2) * ncols, 4.6), layout="constrained")
     axes = [fig.add_subplot(1, ncols, i + 1) for i in range(ncols)]
     return fig, axes
 
@@ -134,31 +134,35 @@ def _tensile_overlay(ax, o: CaseOutcome, stretch_max: float, color) -> bool:
         return False
     lam = np.linspace(1.0, stretch_max, 60)
     mat = o.case.material.build()
-    ax.plot(lam, np.asarray(uniaxial(mat, stretch=lam).nominal_stress), "--", color=color, lw=1)
-    ax.plot(lam, np.asarray(uniaxial_eq47(mat, stretch=lam)), ":", color=color, lw=1.5)
+    exact = np.asarray(uniaxial(mat, stretch=lam).nominal_stress)
+    ax.plot(lam, exact, "--", color="0.3", lw=1, label="homogeneous uniaxial (exact)")
+    eq47 = np.asarray(uniaxial_eq47(mat, stretch=lam))
+    ax.plot(lam, eq47, ":", color="0.3", lw=1.5, label="paper Eq. 47")
     return True
 
 
-def _tensile(ax, outcomes: list[CaseOutcome]) -> int:
-    n, overlay = 0, True
+def _tensile(axes, outcomes: list[CaseOutcome]) -> int:
+    """One panel per case (the stresses of 0 and 45 degrees differ a hundredfold)."""
     varying = _varying(outcomes)
-    for o in _sorted_by_angle(outcomes):
+    has_steps = [len(_series(o, "stretch", "nominal_stress_MPa")[0]) > 0 for o in outcomes]
+    drawn = _sorted_by_angle([o for o, ok in zip(outcomes, has_steps, strict=True) if ok])
+    overlay = True
+    for ax, o in zip(axes, drawn, strict=False):
         xs, ys = _series(o, "stretch", "nominal_stress_MPa")
-        if not len(xs):
-            continue
-        (line,) = ax.plot(xs, ys, "-o", ms=3, label=f"FE, {_legend(o, varying)}")
+        (line,) = ax.plot(xs, ys, "-o", ms=3, label="FE, gauge section")
         overlay = _tensile_overlay(ax, o, float(xs.max()), line.get_color()) and overlay
-        n += 1
-    if n:
-        note = (
-            "dashed: homogeneous uniaxial (exact), dotted: paper Eq. 47"
-            if overlay
-            else "homogeneous curves not shown: solver.homogeneous is not available"
-        )
-        ax.set_title(note, fontsize="small")
+        ax.set(xlabel="gauge stretch λ", ylabel="nominal stress P11 (MPa)")
+        ax.set_title(_legend(o, varying), fontsize="medium")
         ax.grid(alpha=0.3)
         ax.legend(fontsize="small")
-    return n
+    if drawn and not overlay:
+        axes[0].annotate(
+            "homogeneous curves not shown: solver.homogeneous is not available",
+            (0.02, 0.02),
+            xycoords="figure fraction",
+            fontsize="small",
+        )
+    return len(drawn)
 
 
 def write_plots(outcomes: Iterable[CaseOutcome], out_dir: str | Path, name: str = "") -> list[Path]:
@@ -191,9 +195,8 @@ def write_plots(outcomes: Iterable[CaseOutcome], out_dir: str | Path, name: str 
         ax.set(xlabel=kv, ylabel="vertical stretch λ1 (clamp separation / H)")
         return _curves(ax, by["pure_shear"], "voltage_V", "stretch_vertical", xscale=1e-3)
 
-    def tensile(ax) -> int:
-        ax.set(xlabel="gauge stretch λ", ylabel="nominal stress P11 (MPa)")
-        return _tensile(ax, by["tensile"])
+    def tensile(*axes) -> int:
+        return _tensile(axes, by["tensile"])
 
     plots = [
         (
@@ -217,7 +220,8 @@ def write_plots(outcomes: Iterable[CaseOutcome], out_dir: str | Path, name: str 
     ]
     written: list[Path] = []
     for stem, title, draw in plots:
-        fig, axes = _figure(draw.__code__.co_argcount)
+        ncols = len(by["tensile"]) if draw is tensile else draw.__code__.co_argcount
+        fig, axes = _figure(max(ncols, 1))
         if draw(*axes):
             fig.suptitle(f"{name}: {title}" if name else title)
             fig.savefig(out_dir / f"{stem}.png", dpi=120)
