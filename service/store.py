@@ -416,27 +416,28 @@ class Store:
             (now,),
         ).fetchall()
         for job_id, attempts, max_attempts, owner in rows:
-            if attempts >= max_attempts:
-                reason = (
-                    f"worker lost (lease expired) on attempt {attempts} of {max_attempts}; "
-                    "giving up"
-                )
-                con.execute(
-                    "UPDATE jobs SET status = 'failed', error = ?, finished_at = ?,"
-                    " lease_owner = NULL, lease_expires = NULL WHERE id = ?",
-                    (reason, now, job_id),
-                )
-                events.append({"job": job_id, "from": "running", "to": "failed",
-                               "reason": reason, "worker": owner})  # fmt: skip
-            else:
-                con.execute(
-                    "UPDATE jobs SET status = 'queued', lease_owner = NULL,"
-                    " lease_expires = NULL WHERE id = ?",
-                    (job_id,),
-                )
-                events.append({"job": job_id, "from": "running", "to": "queued",
-                               "reason": "lease expired", "worker": owner,
-                               "attempts": attempts})  # fmt: skip
+            self._retry_or_fail(con, events, job_id, attempts, max_attempts,
+                                "worker lost (lease expired)", owner, now)  # fmt: skip
+
+    def _retry_or_fail(self, con, events, job_id, attempts, max_attempts, reason, worker, now):
+        if attempts >= max_attempts:
+            msg = f"{reason}; attempt {attempts} of {max_attempts}, giving up"
+            con.execute(
+                "UPDATE jobs SET status = 'failed', finished_at = ?, error = ?,"
+                " lease_owner = NULL, lease_expires = NULL WHERE id = ?",
+                (now, msg, job_id),
+            )
+            events.append({"job": job_id, "from": "running", "to": "failed",
+                           "reason": msg, "worker": worker})  # fmt: skip
+        else:
+            con.execute(
+                "UPDATE jobs SET status = 'queued', error = ?, lease_owner = NULL,"
+                " lease_expires = NULL WHERE id = ?",
+                (reason, job_id),
+            )
+            events.append({"job": job_id, "from": "running", "to": "queued",
+                           "reason": reason, "worker": worker,
+                           "attempts": attempts})  # fmt: skip
 
     def reap_expired(self) -> None:
         with self._tx() as (con, events):
@@ -578,25 +579,7 @@ class Store:
             ).fetchone()
             if row is None:
                 return None
-            attempts, max_attempts = row
-            if attempts >= max_attempts:
-                msg = f"{reason}; attempt {attempts} of {max_attempts}, giving up"
-                con.execute(
-                    "UPDATE jobs SET status = 'failed', finished_at = ?, error = ?,"
-                    " lease_owner = NULL, lease_expires = NULL WHERE id = ?",
-                    (now, msg, job_id),
-                )
-                events.append({"job": job_id, "from": "running", "to": "failed",
-                               "reason": msg, "worker": worker_id})  # fmt: skip
-            else:
-                con.execute(
-                    "UPDATE jobs SET status = 'queued', error = ?, lease_owner = NULL,"
-                    " lease_expires = NULL WHERE id = ?",
-                    (reason, job_id),
-                )
-                events.append({"job": job_id, "from": "running", "to": "queued",
-                               "reason": reason, "worker": worker_id,
-                               "attempts": attempts})  # fmt: skip
+            self._retry_or_fail(con, events, job_id, *row, reason, worker_id, now)
         return self.get(job_id)
 
     def release(self, job_id: str, worker_id: str) -> Job | None:

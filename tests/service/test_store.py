@@ -86,7 +86,7 @@ def test_expired_lease_is_requeued_then_failed_at_the_attempts_cap(store, clock)
     store.reap_expired()
     failed = store.get(job.id)
     assert failed.status == Status.failed
-    assert "lease expired" in failed.error and "2 of 2" in failed.error
+    assert "lease expired" in failed.error and "attempt 2 of 2" in failed.error
 
 
 def test_crash_retry_then_fail(store):
