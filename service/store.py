@@ -21,6 +21,7 @@ import uuid
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
+from datetime import UTC, datetime
 from enum import StrEnum
 from pathlib import Path
 from typing import Any
@@ -217,8 +218,10 @@ class Store:
             con.execute("ROLLBACK")
             raise
         con.execute("COMMIT")
-        for ev in events:
-            log.info(json.dumps({"event": "job_state", **ev}, default=str))
+        if events and log.isEnabledFor(logging.INFO):
+            ts = datetime.now(UTC).isoformat(timespec="milliseconds")
+            for ev in events:
+                log.info(json.dumps({"ts": ts, "event": "job_state", **ev}, default=str))
 
     def ping(self) -> bool:
         try:
@@ -341,9 +344,11 @@ class Store:
 
     # -- reading --------------------------------------------------------------------------
     def get(self, job_id: str) -> Job | None:
-        row = self._con().execute(
-            f"SELECT {_JOB_COLUMNS} FROM jobs WHERE id = ?", (job_id,)
-        ).fetchone()
+        row = (
+            self._con()
+            .execute(f"SELECT {_JOB_COLUMNS} FROM jobs WHERE id = ?", (job_id,))
+            .fetchone()
+        )
         return _job(row) if row else None
 
     def list(
@@ -385,9 +390,11 @@ class Store:
         return json.loads(row[0]), row[1]
 
     def has_result(self, case_hash: str) -> bool:
-        row = self._con().execute(
-            "SELECT 1 FROM results WHERE case_hash = ?", (case_hash,)
-        ).fetchone()
+        row = (
+            self._con()
+            .execute("SELECT 1 FROM results WHERE case_hash = ?", (case_hash,))
+            .fetchone()
+        )
         return row is not None
 
     def _study(self, con, study_id: str) -> Study | None:
@@ -481,10 +488,14 @@ class Store:
 
     def still_mine(self, job_id: str, worker_id: str) -> bool:
         """Cheap read: is the job still running under this worker's lease (not cancelled)?"""
-        row = self._con().execute(
-            "SELECT 1 FROM jobs WHERE id = ? AND status = 'running' AND lease_owner = ?",
-            (job_id, worker_id),
-        ).fetchone()
+        row = (
+            self._con()
+            .execute(
+                "SELECT 1 FROM jobs WHERE id = ? AND status = 'running' AND lease_owner = ?",
+                (job_id, worker_id),
+            )
+            .fetchone()
+        )
         return row is not None
 
     def finish(

@@ -1,0 +1,159 @@
+"""Where a solve runs: a small protocol with the local child process as one implementation.
+
+A worker hands a case to an ``Executor`` and gets a ``SolveTask`` back; it polls the task for
+events (``("progress", dict)``, ``("result", dict)``, ``("error", str)``), and cancels it when the
+job is cancelled, times out or its lease is lost. ``LocalProcessExecutor`` runs each solve in a
+fresh spawned child process that can be killed at any time and dies with its parent; a Dask
+executor (issue 6) implements the same two methods with futures, the store staying the source of
+truth either way.
+"""
+
+from __future__ import annotations
+
+import importlib
+import multiprocessing as mp
+import os
+import signal
+import sys
+from typing import Any, Protocol
+
+Event = tuple[str, Any]
+
+SOLVER = "solver.run:solve_case"
+
+
+class SolveTask(Protocol):
+    def events(self, timeout: float) -> list[Event]:
+        """Events that arrived, waiting up to ``timeout`` s for the first one."""
+
+    def done(self) -> bool:
+        """The solve is over (a result or an error was sent, or it died)."""
+
+    def exit_reason(self) -> str | None:
+        """Why it ended without a result or error event (e.g. killed by a signal)."""
+
+    def cancel(self) -> None:
+        """Stop the solve now; returns once it is stopped."""
+
+
+class Executor(Protocol):
+    def start(self, case: dict[str, Any], fields_path: str | None) -> SolveTask: ...
+
+    def shutdown(self) -> None: ...
+
+
+def die_with_parent(sig: int = signal.SIGKILL) -> None:
+    """Linux: have the kernel send ``sig`` to this process when its parent dies."""
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            libc = ctypes.CDLL("libc.so.6", use_errno=True)
+            libc.prctl(1, sig)  # PR_SET_PDEATHSIG
+        except OSError:
+            pass
+
+
+def _load(target: str):
+    module, _, name = target.partition(":")
+    return getattr(importlib.import_module(module), name)
+
+
+def _child(target: str, case, fields_path, conn, memory_mb: int | None, parent: int) -> None:
+    """The solver child: run the solve, send progress and the result (or the error) back."""
+    die_with_parent()
+    if os.getppid() != parent:  # the parent died before prctl took effect
+        os._exit(1)
+    if memory_mb:
+        import resource
+
+        limit = memory_mb * 1024 * 1024
+        resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+    try:
+        solve = _load(target)
+        result = solve(
+            case,
+            fields_path=fields_path,
+            progress=lambda p: conn.send(("progress", dict(p))),
+            should_stop=lambda: os.getppid() != parent,
+        )
+        conn.send(("result", result))
+    except MemoryError:
+        conn.send(("error", f"out of memory (the job memory limit is {memory_mb} MB)"))
+    except BaseException as exc:  # noqa: BLE001 - every failure is reported, none escapes
+        conn.send(("error", f"{type(exc).__name__}: {exc}"))
+    finally:
+        conn.close()
+
+
+class _ProcessTask:
+    def __init__(self, proc, conn):
+        self.proc, self.conn = proc, conn
+        self._ended = False
+
+    def events(self, timeout: float) -> list[Event]:
+        out: list[Event] = []
+        try:
+            if self.conn.poll(timeout):
+                while True:
+                    kind, payload = self.conn.recv()
+                    out.append((kind, payload))
+                    if kind in ("result", "error"):
+                        self._ended = True
+                    if not self.conn.poll(0):
+                        break
+        except (EOFError, OSError):  # the child is gone and the pipe is closed
+            self._ended = True
+        return out
+
+    def done(self) -> bool:
+        if self._ended:
+            self.proc.join(timeout=5)
+            return True
+        return not self.proc.is_alive() and not self.conn.poll(0)
+
+    def exit_reason(self) -> str | None:
+        self.proc.join(timeout=5)
+        code = self.proc.exitcode
+        if code is None:
+            return None
+        if code < 0:
+            try:
+                name = signal.Signals(-code).name
+            except ValueError:
+                name = str(-code)
+            return f"solver process killed by {name}"
+        return f"solver process exited with code {code} without a result"
+
+    def cancel(self) -> None:
+        if self.proc.is_alive():
+            self.proc.terminate()
+            self.proc.join(timeout=2)
+        if self.proc.is_alive():
+            self.proc.kill()
+            self.proc.join(timeout=5)
+        self.conn.close()
+
+
+class LocalProcessExecutor:
+    """One spawned child process per solve (``spawn``: safe beside threads, nothing inherited)."""
+
+    def __init__(self, target: str = SOLVER, memory_mb: int | None = None):
+        self.target = target
+        self.memory_mb = memory_mb
+        self._ctx = mp.get_context("spawn")
+
+    def start(self, case: dict[str, Any], fields_path: str | None) -> _ProcessTask:
+        recv, send = self._ctx.Pipe(duplex=False)
+        proc = self._ctx.Process(
+            target=_child,
+            args=(self.target, case, fields_path, send, self.memory_mb, os.getpid()),
+            name="frde-solve",
+            daemon=True,
+        )
+        proc.start()
+        send.close()  # only the child writes; EOF tells us it is gone
+        return _ProcessTask(proc, recv)
+
+    def shutdown(self) -> None:
+        pass
