@@ -48,6 +48,9 @@ class Settings:
     job_memory_mb: int | None = None  # address-space cap of the solver child (None = none)
     limits: Limits = field(default_factory=Limits)
 
+    def __post_init__(self):
+        object.__setattr__(self, "data", Path(self.data))
+
     @property
     def db_path(self) -> Path:
         return self.data / "frde.sqlite"

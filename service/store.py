@@ -406,9 +406,11 @@ class Store:
     def get_study(self, study_id: str) -> Study | None:
         return self._study(self._con(), study_id)
 
-    def study_counts(self, study_id: str) -> dict[str, int]:
+    def counts(self, study_id: str | None = None) -> dict[str, int]:
+        """Jobs per status (of one study, or all)."""
+        where, args = ("WHERE study_id = ?", (study_id,)) if study_id else ("", ())
         rows = self._con().execute(
-            "SELECT status, count(*) FROM jobs WHERE study_id = ? GROUP BY status", (study_id,)
+            f"SELECT status, count(*) FROM jobs {where} GROUP BY status", args
         )
         counts = {s.value: 0 for s in Status}
         counts.update(dict(rows.fetchall()))

@@ -181,7 +181,8 @@ def test_study_jobs_and_counts(store):
         "s", {"name": "s"}, [(CASE, "b"), (CASE, "a")], idempotency_key="sk"
     )
     assert created and not created2 and again.id == study.id
-    assert store.study_counts(study.id)["queued"] == 2
+    assert store.counts(study.id)["queued"] == 2
+    assert store.counts()["queued"] == 2
     assert len(store.list(study_id=study.id)) == 2
 
 

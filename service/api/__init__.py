@@ -1,0 +1,87 @@
+"""The HTTP API: ``create_app(settings)`` builds the FastAPI app (one router per resource)."""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+from contextlib import asynccontextmanager
+
+from fastapi import FastAPI
+from fastapi.openapi.utils import get_openapi
+from pydantic import TypeAdapter
+
+from service.api import health, jobs, problems, studies
+from service.api.middleware import BearerAuth, BodyLimit
+from service.settings import Settings
+from service.store import Store
+from solver import __version__
+from solver.case import Case
+
+log = logging.getLogger("frde.api")
+
+
+def _openapi(app: FastAPI):
+    def build():
+        if app.openapi_schema:
+            return app.openapi_schema
+        schema = get_openapi(
+            title=app.title, version=app.version, description=app.description, routes=app.routes
+        )
+        comps = schema.setdefault("components", {})
+        case = TypeAdapter(Case).json_schema(ref_template="#/components/schemas/{model}")
+        comps.setdefault("schemas", {}).update(case.pop("$defs", {}))
+        comps["schemas"]["Case"] = case
+        comps["schemas"]["ProblemModel"] = problems.ProblemModel.model_json_schema(
+            ref_template="#/components/schemas/{model}"
+        )
+        comps["schemas"].update(comps["schemas"]["ProblemModel"].pop("$defs", {}))
+        if app.state.settings.token:
+            comps["securitySchemes"] = {"bearer": {"type": "http", "scheme": "bearer"}}
+            for path, ops in schema["paths"].items():
+                if path not in ("/healthz", "/v1/healthz"):
+                    for op in ops.values():
+                        op["security"] = [{"bearer": []}]
+        app.openapi_schema = schema
+        return schema
+
+    return build
+
+
+def create_app(settings: Settings | None = None, store: Store | None = None) -> FastAPI:
+    settings = settings or Settings.from_env()
+    store = store or Store(settings.db_path)
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI):
+        async def reaper():  # requeue jobs of dead workers even while no worker claims
+            while True:
+                await asyncio.sleep(settings.lease_s)
+                try:
+                    await asyncio.to_thread(store.reap_expired)
+                except Exception:  # noqa: BLE001 - keep reaping
+                    log.exception("reaping expired leases failed")
+
+        task = asyncio.create_task(reaper())
+        yield
+        task.cancel()
+        with contextlib.suppress(asyncio.CancelledError):
+            await task
+
+    app = FastAPI(
+        title="frde",
+        version=__version__,
+        description="Batch service for fibre-reinforced dielectric-elastomer actuator solves. "
+        "Errors are RFC 9457 application/problem+json.",
+        lifespan=lifespan,
+    )
+    app.state.settings = settings
+    app.state.store = store
+    problems.install(app)
+    for router in (jobs.router, studies.router, health.router):
+        app.include_router(router, prefix="/v1")
+    app.include_router(health.router)  # /healthz at the root too, for probes
+    app.add_middleware(BodyLimit, limit=settings.limits.max_body_bytes)
+    app.add_middleware(BearerAuth, token=settings.token)  # outermost: before the body is read
+    app.openapi = _openapi(app)
+    return app

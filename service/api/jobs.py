@@ -1,0 +1,232 @@
+"""``/v1/jobs``: submit a case, follow it, fetch its result and fields, cancel it."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Header, Query, Request
+from fastapi.concurrency import run_in_threadpool
+from fastapi.responses import FileResponse, JSONResponse
+
+from service.api.deps import SettingsDep, StoreDep
+from service.api.problems import Problem, responses
+from service.api.schemas import JobList, JobPublic
+from service.cases import CostError, prepare
+from service.settings import Settings
+from service.store import IdempotencyConflict, Job, NotCancellable, QueueFull, Status, Store
+from solver.case import CaseError
+
+router = APIRouter(prefix="/jobs", tags=["jobs"])
+
+IdempotencyKey = Annotated[
+    str | None,
+    Header(
+        alias="Idempotency-Key",
+        max_length=200,
+        description="a retry with the same key returns the same job instead of a new one",
+    ),
+]
+
+
+async def json_body(request: Request) -> Any:
+    raw = await request.body()
+    try:
+        return json.loads(raw)
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise Problem(
+            422,
+            f"the body is not valid JSON: {exc}",
+            type="urn:frde:problem:invalid-json",
+            title="Invalid JSON",
+            errors=[{"field": "(body)", "message": str(exc)}],
+        ) from None
+
+
+def case_problem(exc: CaseError, prefix: str = "") -> Problem:
+    cost = isinstance(exc, CostError)
+    errors = [{"field": prefix + e["field"], "message": e["message"]} for e in exc.errors]
+    return Problem(
+        422,
+        "; ".join(f"{e['field']}: {e['message']}" for e in errors),
+        type="urn:frde:problem:" + ("cost-limit" if cost else "invalid-case"),
+        title="Case exceeds a service limit" if cost else "Invalid case",
+        errors=errors,
+    )
+
+
+def queue_full(exc: QueueFull, settings: Settings) -> Problem:
+    return Problem(
+        429,
+        str(exc),
+        type="urn:frde:problem:queue-full",
+        title="Queue full",
+        headers={"Retry-After": str(settings.limits.retry_after_s)},
+    )
+
+
+def idempotency_conflict(exc: IdempotencyConflict) -> Problem:
+    return Problem(
+        422,
+        str(exc),
+        type="urn:frde:problem:idempotency-key-reused",
+        title="Idempotency-Key reused",
+        errors=[{"field": "Idempotency-Key", "message": str(exc)}],
+    )
+
+
+def _submit(store: Store, settings: Settings, data: Any, key: str | None) -> tuple[Job, bool]:
+    try:
+        prepared = prepare(data, settings.limits)
+    except CaseError as exc:
+        raise case_problem(exc) from None
+    try:
+        return store.submit(
+            prepared.case,
+            prepared.hash,
+            max_attempts=settings.max_attempts,
+            idempotency_key=key,
+            max_queue=settings.limits.max_queue,
+        )
+    except QueueFull as exc:
+        raise queue_full(exc, settings) from None
+    except IdempotencyConflict as exc:
+        raise idempotency_conflict(exc) from None
+
+
+def get_job_or_404(store: Store, job_id: str) -> Job:
+    job = store.get(job_id)
+    if job is None:
+        raise Problem(404, f"no job with id {job_id!r}")
+    return job
+
+
+def _not_finished(job: Job, what: str) -> Problem:
+    if job.status == Status.cancelled:
+        detail = f"job {job.id} was cancelled; it has no {what}"
+    else:
+        detail = (
+            f"job {job.id} is {job.status.value}; its {what} is there once it has succeeded "
+            f"or failed (poll GET /v1/jobs/{job.id})"
+        )
+    return Problem(409, detail, type="urn:frde:problem:not-finished", title="Job not finished")
+
+
+_CASE_BODY = {
+    "requestBody": {
+        "required": True,
+        "description": "a case (DESIGN 1.3) as JSON; `problem` defaults to bilayer",
+        "content": {"application/json": {"schema": {"$ref": "#/components/schemas/Case"}}},
+    }
+}
+
+
+@router.post(
+    "",
+    status_code=202,
+    response_model=JobPublic,
+    openapi_extra=_CASE_BODY,
+    responses=responses(413, 422, 429),
+    summary="Submit a case",
+)
+async def create_job(
+    request: Request, store: StoreDep, settings: SettingsDep, idempotency_key: IdempotencyKey = None
+):
+    """Queue a case (202 + Location). An identical case already solved is reused at once; a
+    retry with the same `Idempotency-Key` returns the same job."""
+    data = await json_body(request)
+    job, created = await run_in_threadpool(_submit, store, settings, data, idempotency_key)
+    headers = {"Location": f"/v1/jobs/{job.id}"}
+    if not created:
+        headers["Idempotent-Replayed"] = "true"
+    return JSONResponse(
+        JobPublic.of(job).model_dump(mode="json"), status_code=202, headers=headers
+    )
+
+
+@router.get("", response_model=JobList, responses=responses(422), summary="List jobs")
+def list_jobs(
+    store: StoreDep,
+    status: Annotated[Status | None, Query(description="only jobs in this state")] = None,
+    study: Annotated[str | None, Query(max_length=64, description="only this study's")] = None,
+    limit: Annotated[int, Query(ge=1, le=500)] = 50,
+    cursor: Annotated[str | None, Query(max_length=20, pattern=r"^[0-9]+$")] = None,
+):
+    """Jobs in submission order, `limit` per page; follow `next_cursor`."""
+    after = int(cursor) if cursor else 0
+    jobs = store.list(status=status, study_id=study, after_seq=after, limit=limit + 1)
+    more = len(jobs) > limit
+    jobs = jobs[:limit]
+    return JobList(
+        items=[JobPublic.of(j) for j in jobs],
+        next_cursor=str(jobs[-1].seq) if more else None,
+    )
+
+
+@router.get("/{job_id}", response_model=JobPublic, responses=responses(404), summary="A job")
+def get_job(job_id: str, store: StoreDep):
+    return JobPublic.of(get_job_or_404(store, job_id))
+
+
+@router.get(
+    "/{job_id}/result",
+    responses={
+        200: {"description": "the result JSON of `frde solve` (DESIGN 1.3)"},
+        **responses(404, 409),
+    },
+    summary="The result of a finished job",
+)
+def get_result(job_id: str, store: StoreDep) -> dict[str, Any]:
+    """The solver's result JSON; 409 while the job is queued or running (or was cancelled)."""
+    job = get_job_or_404(store, job_id)
+    if job.status not in (Status.succeeded, Status.failed):
+        raise _not_finished(job, "result")
+    result, _ = store.result(job)
+    if result is None:  # failed before the solver could say anything (workers lost, ...)
+        from service.worker import failed_result
+
+        result = failed_result(job, job.error or "failed")
+    return result
+
+
+@router.get(
+    "/{job_id}/fields.h5",
+    response_class=FileResponse,
+    responses={
+        200: {"content": {"application/x-hdf5": {}}, "description": "the HDF5 fields"},
+        **responses(404, 409),
+    },
+    summary="The HDF5 fields of a finished job",
+)
+def get_fields(job_id: str, store: StoreDep, settings: SettingsDep):
+    """Streamed HDF5 file (meshio/XDMF-readable); 409 while the job is not finished."""
+    job = get_job_or_404(store, job_id)
+    if job.status not in (Status.succeeded, Status.failed):
+        raise _not_finished(job, "fields")
+    _, fields_dir = store.result(job)
+    # the path comes from the store (a hash or a job UUID we generated), never from the request
+    data = Path(settings.data).resolve()
+    path = (data / fields_dir / "fields.h5").resolve() if fields_dir else None
+    if path is None or data not in path.parents or not path.is_file():
+        raise Problem(404, f"job {job.id} has no fields (the solve wrote none)")
+    return FileResponse(
+        path, media_type="application/x-hdf5", filename=f"{job.id}.h5", stat_result=None
+    )
+
+
+@router.delete(
+    "/{job_id}", response_model=JobPublic, responses=responses(404, 409), summary="Cancel a job"
+)
+def cancel_job(job_id: str, store: StoreDep):
+    """A queued job never runs; a running one is stopped within seconds. Cancelling a cancelled
+    job is a no-op; a succeeded or failed job cannot be cancelled (409)."""
+    try:
+        job = store.cancel(job_id)
+    except NotCancellable as exc:
+        raise Problem(
+            409, str(exc), type="urn:frde:problem:finished", title="Job finished"
+        ) from None
+    if job is None:
+        raise Problem(404, f"no job with id {job_id!r}")
+    return JobPublic.of(job)

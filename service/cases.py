@@ -1,0 +1,82 @@
+"""A case as the service takes it: validated, resolved by the solver, bounded in cost, hashed.
+
+The hash is that of the *resolved* case (the solver fills the default mesh etc.) and includes
+the solver version, so two submissions that would run the same solve share one result.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from pydantic import BaseModel
+
+from service.settings import Limits
+from solver.case import CaseError, case_hash, parse_case
+
+
+class CostError(CaseError):
+    """A valid case that asks for more than the service's per-case limits."""
+
+
+@dataclass(frozen=True)
+class Prepared:
+    case: dict[str, Any]  # the resolved case, JSON-ready
+    hash: str
+
+
+def resolve(case: BaseModel) -> BaseModel:
+    """The case with the solver's defaults filled in (the default mesh, ...)."""
+    from solver.run import resolve_case  # lazily: the solver is heavy and the API needs little
+
+    resolved = resolve_case(case)
+    return resolved if isinstance(resolved, BaseModel) else parse_case(resolved)
+
+
+def mesh_cost(case: BaseModel) -> tuple[int, int] | None:
+    """(elements, DOFs) of the structured hexahedral mesh the case asks for; None: no mesh."""
+    m = getattr(case, "mesh", None)
+    if m is None:
+        return None
+    nx, ny = m.elements_length, m.elements_width
+    nz = m.elements_per_layer * (2 if case.problem == "bilayer" else 1)
+    if m.order == 27:
+        nodes = (2 * nx + 1) * (2 * ny + 1) * (2 * nz + 1)
+    else:  # 20-node serendipity: corners plus one node per edge
+        nodes = (
+            (nx + 1) * (ny + 1) * (nz + 1)
+            + nx * (ny + 1) * (nz + 1)
+            + (nx + 1) * ny * (nz + 1)
+            + (nx + 1) * (ny + 1) * nz
+        )
+    return nx * ny * nz, 3 * nodes
+
+
+def check_cost(case: BaseModel, limits: Limits) -> None:
+    errors = []
+    cost = mesh_cost(case)
+    if cost is not None:
+        elements, dofs = cost
+        if elements > limits.max_elements:
+            errors.append({"field": "mesh", "message": f"{elements} elements, more than this "
+                           f"service's limit of {limits.max_elements}"})  # fmt: skip
+        if dofs > limits.max_dofs:
+            errors.append({"field": "mesh", "message": f"about {dofs} degrees of freedom, more "
+                           f"than this service's limit of {limits.max_dofs}"})  # fmt: skip
+    increments = case.loading.increments
+    if increments > limits.max_increments:
+        errors.append({"field": "loading.increments", "message": f"{increments} increments, more "
+                       f"than this service's limit of {limits.max_increments}"})  # fmt: skip
+    substeps = case.solver.max_substeps
+    if substeps > limits.max_substeps:
+        errors.append({"field": "solver.max_substeps", "message": f"{substeps}, more than this "
+                       f"service's limit of {limits.max_substeps}"})  # fmt: skip
+    if errors:
+        raise CostError(errors)
+
+
+def prepare(data: Any, limits: Limits) -> Prepared:
+    """Validate (CaseError), resolve, bound (CostError) and hash one case."""
+    case = resolve(parse_case(data))
+    check_cost(case, limits)
+    return Prepared(case=case.model_dump(mode="json"), hash=case_hash(case))
