@@ -146,7 +146,8 @@ def test_body_too_large(make_client):
 def test_queue_full_is_429_with_retry_after(make_client):
     client = make_client(limits=Limits(max_queue=2, retry_after_s=7))
     for v in (1, 2):
-        assert client.post("/v1/jobs", json={**CASE, "loading": {"voltage_V": v}}).status_code == 202
+        r = client.post("/v1/jobs", json={**CASE, "loading": {"voltage_V": v}})
+        assert r.status_code == 202
     r = client.post("/v1/jobs", json={**CASE, "loading": {"voltage_V": 3}})
     assert_problem(r, 429)
     assert r.headers["retry-after"] == "7"
@@ -170,10 +171,11 @@ def test_token(make_client):
 
 
 def test_not_found(client):
-    for method, path in [("get", "/v1/jobs/0b2d5b1c-0000-4000-8000-000000000000"),
-                         ("get", "/v1/jobs/nope/result"), ("get", "/v1/jobs/nope/fields.h5"),
-                         ("delete", "/v1/jobs/nope"), ("get", "/v1/studies/nope"),
-                         ("get", "/v1/studies/nope/table.csv"), ("get", "/v1/nothing")]:  # fmt: skip
+    routes = [("get", "/v1/jobs/0b2d5b1c-0000-4000-8000-000000000000"),
+              ("get", "/v1/jobs/nope/result"), ("get", "/v1/jobs/nope/fields.h5"),
+              ("delete", "/v1/jobs/nope"), ("get", "/v1/studies/nope"),
+              ("get", "/v1/studies/nope/table.csv"), ("get", "/v1/nothing")]  # fmt: skip
+    for method, path in routes:
         assert_problem(client.request(method, path), 404)
 
 
