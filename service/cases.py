@@ -19,6 +19,10 @@ class CostError(CaseError):
     """A valid case that asks for more than the service's per-case limits."""
 
 
+class SolverUnavailable(RuntimeError):
+    """The solver (``solver.run``) cannot be imported in this installation."""
+
+
 @dataclass(frozen=True)
 class Prepared:
     case: dict[str, Any]  # the resolved case, JSON-ready
@@ -27,7 +31,10 @@ class Prepared:
 
 def resolve(case: BaseModel) -> BaseModel:
     """The case with the solver's defaults filled in (the default mesh, ...)."""
-    from solver.run import resolve_case  # lazily: the solver is heavy and the API needs little
+    try:  # lazily: the solver is heavy and the API needs little of it
+        from solver.run import resolve_case
+    except ImportError as exc:
+        raise SolverUnavailable(f"the solver is not available: {exc}") from exc
 
     resolved = resolve_case(case)
     return resolved if isinstance(resolved, BaseModel) else parse_case(resolved)

@@ -15,6 +15,7 @@ from solver import __version__
 
 COMMANDS = [
     "service.cli_point",
+    "service.cli_serve",
 ]
 
 

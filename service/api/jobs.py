@@ -13,7 +13,7 @@ from fastapi.responses import FileResponse, JSONResponse
 from service.api.deps import SettingsDep, StoreDep
 from service.api.problems import Problem, responses
 from service.api.schemas import JobList, JobPublic
-from service.cases import CostError, prepare
+from service.cases import CostError, SolverUnavailable, prepare
 from service.settings import Settings
 from service.store import IdempotencyConflict, Job, NotCancellable, QueueFull, Status, Store
 from solver.case import CaseError
@@ -81,6 +81,8 @@ def _submit(store: Store, settings: Settings, data: Any, key: str | None) -> tup
         prepared = prepare(data, settings.limits)
     except CaseError as exc:
         raise case_problem(exc) from None
+    except SolverUnavailable as exc:
+        raise Problem(503, str(exc)) from None
     try:
         return store.submit(
             prepared.case,
@@ -190,6 +192,19 @@ def get_result(job_id: str, store: StoreDep) -> dict[str, Any]:
     return result
 
 
+def _fields_file(store: Store, settings: Settings, job_id: str, name: str) -> Path:
+    job = get_job_or_404(store, job_id)
+    if job.status not in (Status.succeeded, Status.failed):
+        raise _not_finished(job, "fields")
+    _, fields_dir = store.result(job)
+    # the path comes from the store (a hash or a job UUID we generated), never from the request
+    data = Path(settings.data).resolve()
+    path = (data / fields_dir / name).resolve() if fields_dir else None
+    if path is None or data not in path.parents or not path.is_file():
+        raise Problem(404, f"job {job.id} has no {name} (the solve wrote none)")
+    return path
+
+
 @router.get(
     "/{job_id}/fields.h5",
     response_class=FileResponse,
@@ -200,19 +215,25 @@ def get_result(job_id: str, store: StoreDep) -> dict[str, Any]:
     summary="The HDF5 fields of a finished job",
 )
 def get_fields(job_id: str, store: StoreDep, settings: SettingsDep):
-    """Streamed HDF5 file (meshio/XDMF-readable); 409 while the job is not finished."""
-    job = get_job_or_404(store, job_id)
-    if job.status not in (Status.succeeded, Status.failed):
-        raise _not_finished(job, "fields")
-    _, fields_dir = store.result(job)
-    # the path comes from the store (a hash or a job UUID we generated), never from the request
-    data = Path(settings.data).resolve()
-    path = (data / fields_dir / "fields.h5").resolve() if fields_dir else None
-    if path is None or data not in path.parents or not path.is_file():
-        raise Problem(404, f"job {job.id} has no fields (the solve wrote none)")
-    return FileResponse(
-        path, media_type="application/x-hdf5", filename=f"{job.id}.h5", stat_result=None
-    )
+    """Streamed HDF5 file; 409 while the job is not finished. Save it as ``fields.h5`` beside
+    ``fields.xdmf`` to open both with meshio or ParaView."""
+    path = _fields_file(store, settings, job_id, "fields.h5")
+    return FileResponse(path, media_type="application/x-hdf5", filename="fields.h5")
+
+
+@router.get(
+    "/{job_id}/fields.xdmf",
+    response_class=FileResponse,
+    responses={
+        200: {"content": {"application/xml": {}}, "description": "the XDMF sidecar"},
+        **responses(404, 409),
+    },
+    summary="The XDMF sidecar of the fields",
+)
+def get_fields_xdmf(job_id: str, store: StoreDep, settings: SettingsDep):
+    """The XDMF description of ``fields.h5`` (it refers to it by that name)."""
+    path = _fields_file(store, settings, job_id, "fields.xdmf")
+    return FileResponse(path, media_type="application/xml", filename="fields.xdmf")
 
 
 @router.delete(

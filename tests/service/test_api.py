@@ -331,3 +331,20 @@ def test_study_errors(make_client, fake_studies):
     assert_problem(client.post("/v1/studies", json=big), 422, "sweep")
     bad = {"name": "v", "base": CASE, "sweep": {"loading.increments": [1, 0]}}
     assert_problem(client.post("/v1/studies", json=bad), 422, "cases[1].loading.increments")
+
+
+def test_solver_missing_is_503_not_500(client, monkeypatch):
+    monkeypatch.undo()  # drop the autouse identity resolver (conftest) ...
+    monkeypatch.setitem(sys.modules, "solver.run", None)  # ... and hide the solver
+    body = assert_problem(client.post("/v1/jobs", json=CASE), 503)
+    assert "solver" in body["detail"]
+
+
+def test_xdmf_sidecar(client, store, settings):
+    job = client.post("/v1/jobs", json=CASE).json()
+    assert_problem(client.get(f"/v1/jobs/{job['id']}/fields.xdmf"), 409)
+    done = finish(store, settings, job["id"])
+    assert_problem(client.get(f"/v1/jobs/{job['id']}/fields.xdmf"), 404)
+    (settings.data / "fields" / done.case_hash / "fields.xdmf").write_text("<Xdmf/>")
+    r = client.get(f"/v1/jobs/{job['id']}/fields.xdmf")
+    assert r.status_code == 200 and r.text == "<Xdmf/>"

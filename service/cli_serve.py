@@ -1,0 +1,152 @@
+"""``frde serve`` (the HTTP API plus N worker processes) and ``frde worker`` (more workers on the
+same data dir, from another terminal or machine)."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import multiprocessing as mp
+import os
+import secrets
+import signal
+import sys
+import threading
+
+from service.settings import Settings
+
+log = logging.getLogger("frde.serve")
+
+
+def _default_workers() -> int:
+    return max(1, (os.cpu_count() or 2) - 1)
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("serve", help="run the HTTP job service and its workers")
+    p.add_argument("--host", default="127.0.0.1", help="bind address (default: loopback only)")
+    p.add_argument("--port", type=int, default=8000, help="TCP port (default 8000)")
+    p.add_argument(
+        "--workers", type=int, default=None, help="worker processes (default: cores - 1, >= 1)"
+    )
+    p.add_argument("--data", default=None, help="data dir: store + fields (default ./frde-data)")
+    p.add_argument(
+        "--token",
+        nargs="?",
+        const="",
+        default=None,
+        help="require 'Authorization: Bearer TOKEN' (also FRDE_TOKEN); "
+        "without a value, generate one and print it",
+    )
+    p.set_defaults(func=serve)
+
+    w = sub.add_parser("worker", help="run workers against an existing data dir")
+    w.add_argument("--data", default=None, help="data dir shared with `frde serve`")
+    w.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
+    w.set_defaults(func=worker)
+
+
+class WorkerPool:
+    """N worker processes, restarted when one dies, stopped (gracefully) with the pool."""
+
+    def __init__(self, settings: Settings, n: int):
+        self.settings, self.n = settings, n
+        self._ctx = mp.get_context("spawn")
+        self._procs: list = []
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def _spawn(self):
+        from service.worker import worker_main
+
+        proc = self._ctx.Process(target=worker_main, args=(self.settings,), name="frde-worker")
+        proc.start()
+        return proc
+
+    def start(self) -> None:
+        self._procs = [self._spawn() for _ in range(self.n)]
+        self._thread = threading.Thread(target=self._watch, name="frde-pool", daemon=True)
+        self._thread.start()
+
+    def _watch(self) -> None:
+        while not self._stop.wait(1.0):
+            for i, proc in enumerate(self._procs):
+                if not proc.is_alive() and not self._stop.is_set():
+                    log.warning("worker pid %s exited (%s); starting another", proc.pid,
+                                proc.exitcode)  # fmt: skip
+                    self._procs[i] = self._spawn()
+
+    def stop(self, timeout: float = 10.0) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join()
+        for proc in self._procs:
+            if proc.is_alive():
+                proc.terminate()  # SIGTERM: the worker releases its job and exits
+        for proc in self._procs:
+            proc.join(timeout)
+            if proc.is_alive():
+                proc.kill()
+                proc.join()
+
+    def wait(self) -> None:
+        self._stop.wait()
+
+
+def _settings(args: argparse.Namespace, **extra) -> Settings:
+    return Settings.from_env(data=args.data, **extra)
+
+
+def serve(args: argparse.Namespace) -> int:
+    import uvicorn
+
+    from service import logs
+    from service.api import create_app
+    from service.store import Store
+
+    token = args.token
+    if token == "":
+        token = secrets.token_urlsafe(24)
+        print(f"frde serve: token {token}", file=sys.stderr, flush=True)
+    settings = _settings(args, token=token)
+    n = _default_workers() if args.workers is None else args.workers
+    if n < 0 or not 0 < args.port < 65536:
+        raise ValueError("--workers must be >= 0 and --port in 1..65535")
+    logs.configure(args.verbose)
+    store = Store(settings.db_path)
+    app = create_app(settings, store)
+    pool = WorkerPool(settings, n)
+    pool.start()
+    auth = "bearer token required" if settings.token else "no token"
+    log.info("frde serve on http://%s:%d (%d workers, data %s, %s)", args.host, args.port, n,
+             settings.data.resolve(), auth)  # fmt: skip
+    try:
+        config = uvicorn.Config(
+            app, host=args.host, port=args.port, log_level="warning", access_log=False
+        )
+        uvicorn.Server(config).run()
+    finally:
+        pool.stop()
+    return 0
+
+
+def worker(args: argparse.Namespace) -> int:
+    from service.store import Store
+    from service.worker import worker_main
+
+    settings = _settings(args)
+    if not settings.db_path.is_file():
+        raise FileNotFoundError(f"no frde store at {settings.db_path} (start `frde serve` first)")
+    Store(settings.db_path)  # schema check / migration in one place
+    if args.workers <= 1:
+        worker_main(settings, parent_bound=False)
+        return 0
+    from service import logs
+
+    logs.configure(args.verbose)
+    pool = WorkerPool(settings, args.workers)
+    pool.start()
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, lambda *_: pool._stop.set())
+    pool.wait()
+    pool.stop()
+    return 0
