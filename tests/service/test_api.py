@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import sys
-import types
 from dataclasses import replace
 
 import h5py
@@ -278,28 +277,9 @@ def test_studies_unavailable_without_studies_package(client, monkeypatch):
 
 @pytest.fixture
 def fake_studies(monkeypatch):
-    """A stand-in for studies.spec/studies.table with the agreed interface (tests only)."""
-    spec = types.ModuleType("studies.spec")
+    import fake_studies
 
-    def parse_study(data):
-        if "base" not in data:
-            err = ValueError("base: missing")
-            err.errors = [{"field": "base", "message": "missing"}]
-            raise err
-        return types.SimpleNamespace(name=data["name"], base=data["base"], sweep=data["sweep"])
-
-    def expand(study):
-        ((path, values),) = study.sweep.items()
-        section, key = path.split(".")
-        return [{**study.base, section: {**study.base.get(section, {}), key: v}} for v in values]
-
-    spec.parse_study, spec.expand = parse_study, expand
-    table = types.ModuleType("studies.table")
-    table.table_csv = lambda results: "voltage_V\n" + "".join(
-        f"{s['voltage_V']}\n" for r in results for s in r["steps"]
-    )
-    monkeypatch.setitem(sys.modules, "studies.spec", spec)
-    monkeypatch.setitem(sys.modules, "studies.table", table)
+    fake_studies.install(monkeypatch)
 
 
 def test_study_flow(client, store, settings, fake_studies):

@@ -1,0 +1,59 @@
+"""Property-based fuzz of the OpenAPI schema against the ASGI app: no 5xx on any input."""
+
+from __future__ import annotations
+
+import pytest
+import schemathesis
+from hypothesis import HealthCheck, given, settings
+from schemathesis.checks import not_a_server_error
+
+from service.api import create_app
+from service.settings import Limits, Settings
+
+
+@pytest.fixture(scope="module")
+def api_schema(tmp_path_factory):
+    data = tmp_path_factory.mktemp("fuzz")
+    app = create_app(Settings(data=data, limits=Limits(max_queue=50, max_body_bytes=64 * 1024)))
+    return schemathesis.openapi.from_asgi("/openapi.json", app)
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _identity_resolver():
+    """Module-scoped: conftest's resolver patch, and the studies stand-in while studies/ is
+    missing (its 501 would count as a server error)."""
+    import fake_studies
+
+    mp = pytest.MonkeyPatch()
+    try:
+        import solver.run  # noqa: F401
+    except ImportError:
+        mp.setattr("service.cases.resolve", lambda case: case)
+    fake_studies.install(mp)
+    yield
+    mp.undo()
+
+
+
+@pytest.mark.timeout(180)
+def test_no_server_errors(api_schema):
+    """Every operation of the OpenAPI schema, fed hypothesis-generated inputs (bodies from the
+    Case schema, paths, query strings, headers): nothing answers 5xx."""
+    ran = []
+    for result in api_schema.get_all_operations():
+        op = result.ok()
+
+        @given(case=op.as_strategy())
+        @settings(
+            max_examples=40,
+            deadline=None,
+            suppress_health_check=list(HealthCheck),
+            derandomize=True,
+            database=None,
+        )
+        def check(case):
+            case.call_and_validate(checks=[not_a_server_error])
+
+        check()
+        ran.append(op.label)
+    assert len(ran) >= 10, ran
