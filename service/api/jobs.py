@@ -153,7 +153,7 @@ def list_jobs(
     status: Annotated[Status | None, Query(description="only jobs in this state")] = None,
     study: Annotated[str | None, Query(max_length=64, description="only this study's")] = None,
     limit: Annotated[int, Query(ge=1, le=500)] = 50,
-    cursor: Annotated[str | None, Query(max_length=20, pattern=r"^[0-9]+$")] = None,
+    cursor: Annotated[str | None, Query(pattern=r"^[0-9]{1,18}$")] = None,
 ):
     """Jobs in submission order, `limit` per page; follow `next_cursor`."""
     after = int(cursor) if cursor else 0

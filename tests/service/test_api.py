@@ -255,6 +255,7 @@ def test_list_filter_and_pagination(client, store):
     assert_problem(client.get("/v1/jobs", params={"status": "done"}), 422, "status")
     assert_problem(client.get("/v1/jobs", params={"limit": 0}), 422, "limit")
     assert_problem(client.get("/v1/jobs", params={"cursor": "x"}), 422, "cursor")
+    assert_problem(client.get("/v1/jobs", params={"cursor": "9" * 20}), 422, "cursor")
 
 
 def test_healthz_and_docs(client, store):
