@@ -89,7 +89,11 @@ class WorkerPool:
                 proc.join()
 
     def wait(self) -> None:
+        """Block until ``request_stop`` (e.g. from a signal handler)."""
         self._stop.wait()
+
+    def request_stop(self) -> None:
+        self._stop.set()
 
 
 def _settings(args: argparse.Namespace, **extra) -> Settings:
@@ -146,7 +150,7 @@ def worker(args: argparse.Namespace) -> int:
     pool = WorkerPool(settings, args.workers)
     pool.start()
     for sig in (signal.SIGTERM, signal.SIGINT):
-        signal.signal(sig, lambda *_: pool._stop.set())
+        signal.signal(sig, lambda *_: pool.request_stop())
     pool.wait()
     pool.stop()
     return 0

@@ -3,7 +3,8 @@
 It follows the same signature and contract: progress per step, HDF5 fields written
 temp-then-rename, the result JSON of DESIGN 1.3. The case's ``_fake`` table says how to behave:
 ``steps``, ``sleep`` (s per step), ``status`` (the result status), ``raise`` (a message),
-``crash`` (exit the process without a result), ``pidfile`` (where to write its pid).
+``crash`` (exit the process without a result), ``alloc_mb`` (allocate that much),
+``pidfile`` (where to write its pid).
 """
 
 from __future__ import annotations
@@ -17,6 +18,8 @@ def solve_case(case, *, fields_path=None, progress=None, should_stop=None):
     if "pidfile" in fake:
         with open(fake["pidfile"], "w") as f:
             f.write(str(os.getpid()))
+    if "alloc_mb" in fake:
+        hog = bytearray(int(fake["alloc_mb"]) * 1024 * 1024)  # noqa: F841
     steps = []
     n = int(fake.get("steps", 2))
     for i in range(1, n + 1):

@@ -109,6 +109,13 @@ def test_timeout_fails_the_job(store, settings):
     assert done.status == Status.failed and "timeout" in done.error
 
 
+def test_memory_cap_fails_the_job(store, settings):
+    job, _ = store.submit(case(alloc_mb=4096), "h")
+    Worker(store, settings, LocalProcessExecutor(FAKE, memory_mb=1024)).run_one()
+    done = store.get(job.id)
+    assert done.status == Status.failed and "out of memory" in done.error
+
+
 def test_cancel_running_stops_the_solve_within_seconds(store, settings, tmp_path):
     pidfile = tmp_path / "pid"
     job, _ = store.submit(case(steps=200, sleep=0.1, pidfile=str(pidfile)), "h")
