@@ -36,8 +36,8 @@ pytestmark = [
 ROOT = Path(__file__).resolve().parents[2]
 MESH = {"elements_length": 8, "elements_width": 1, "elements_per_layer": 1}
 CASE = {"problem": "bilayer", "loading": {"voltage_V": 1000, "increments": 2}, "mesh": MESH}
-# long enough to be caught running (many reported increments of the same small mesh)
-SLOW = {"problem": "bilayer", "loading": {"voltage_V": 3000, "increments": 60}, "mesh": MESH}
+# long enough (a few seconds) to be caught running: more reported increments of the same mesh
+SLOW = {"problem": "bilayer", "loading": {"voltage_V": 1000, "increments": 6}, "mesh": MESH}
 TERMINAL = {"succeeded", "failed", "cancelled"}
 
 
@@ -155,19 +155,20 @@ def test_sigkilled_worker_job_finishes_on_retry(serve):
         time.sleep(0.1)
     os.kill(pids[0], signal.SIGKILL)
     job = server.wait(job_id, timeout=120)
-    assert job["status"] == "succeeded", job
+    assert job["status"] == "succeeded" and job["result_status"] == "completed", job
     assert job["attempts"] == 2
 
 
 def test_sigkilled_server_loses_no_accepted_job(serve, tmp_path):
     server = serve(workers=1)
-    cases = [{**SLOW, "loading": {"voltage_V": 1000 + i, "increments": 3}} for i in range(4)]
+    cases = [{**CASE, "loading": {"voltage_V": 1000 + i, "increments": 2}} for i in range(3)]
     ids = [server.client.post("/v1/jobs", json=c).json()["id"] for c in cases]
     server.wait(ids[0], until={"running", "succeeded"})
     server.kill()  # the server, its workers and their solves, all SIGKILLed
     server = serve(workers=1)
     for job_id in ids:
-        assert server.wait(job_id, timeout=120)["status"] == "succeeded"
+        job = server.wait(job_id, timeout=120)
+        assert job["status"] == "succeeded" and job["result_status"] == "completed", job
 
 
 def test_cancel_running_and_queued_jobs(serve):
