@@ -315,8 +315,7 @@ def test_study_errors(make_client, fake_studies):
 
 
 def test_solver_missing_is_503_not_500(client, monkeypatch):
-    monkeypatch.undo()  # drop the autouse identity resolver (conftest) ...
-    monkeypatch.setitem(sys.modules, "solver.run", None)  # ... and hide the solver
+    monkeypatch.setitem(sys.modules, "solver.run", None)  # hide the solver
     body = assert_problem(client.post("/v1/jobs", json=CASE), 503)
     assert "solver" in body["detail"]
 

@@ -1,7 +1,4 @@
-"""End to end: a real ``frde serve`` subprocess on a free loopback port, real solves.
-
-Skipped while ``solver.run`` (the solver entry point) is not importable on this branch.
-"""
+"""End to end: a real ``frde serve`` subprocess on a free loopback port, real (coarse) solves."""
 
 from __future__ import annotations
 
@@ -18,20 +15,7 @@ import h5py
 import httpx
 import pytest
 
-try:
-    import solver.run  # noqa: F401
-
-    HAVE_SOLVER = True
-except ImportError:
-    HAVE_SOLVER = False
-
-pytestmark = [
-    pytest.mark.skipif(
-        not HAVE_SOLVER,
-        reason="solver.run (solve_case/resolve_case) has not landed on this branch yet",
-    ),
-    pytest.mark.timeout(150),
-]
+pytestmark = pytest.mark.timeout(150)
 
 ROOT = Path(__file__).resolve().parents[2]
 MESH = {"elements_length": 8, "elements_width": 1, "elements_per_layer": 1}

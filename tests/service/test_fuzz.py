@@ -19,16 +19,12 @@ def api_schema(tmp_path_factory):
 
 
 @pytest.fixture(autouse=True, scope="module")
-def _identity_resolver():
-    """Module-scoped: conftest's resolver patch, and the studies stand-in while studies/ is
-    missing (its 501 would count as a server error)."""
+def _studies_stand_in():
+    """The studies stand-in while studies/ is missing (its 501 would count as a server
+    error)."""
     import fake_studies
 
     mp = pytest.MonkeyPatch()
-    try:
-        import solver.run  # noqa: F401
-    except ImportError:
-        mp.setattr("service.cases.resolve", lambda case: case)
     fake_studies.install(mp)
     yield
     mp.undo()
