@@ -1,10 +1,13 @@
 """``/v1/studies``: a study (a base case plus sweep axes) expanded into jobs, its progress and its
-table. The study format and its table belong to ``studies/`` (``studies.spec.parse_study``,
-``studies.spec.expand``, ``studies.table.table_csv``); this router only queues and reports."""
+table. The study format and its table belong to ``studies/``: ``studies.spec.parse_study`` and
+``expand`` (-> ``ExpandedCase(label, params, case)``), ``studies.store.CaseOutcome`` and
+``studies.table.write_table`` (the same CSV as ``frde sweep``); this router queues and reports."""
 
 from __future__ import annotations
 
 import importlib
+import uuid
+from pathlib import Path
 from typing import Any
 
 from fastapi import APIRouter, Request
@@ -62,32 +65,32 @@ def _submit(store: Store, settings: Settings, data: Any, key: str | None):
         raise _study_problem(ValueError("a study must be a JSON object"))
     try:
         study = spec.parse_study(data)
-        cases = list(spec.expand(study))
+        expanded = list(spec.expand(study))
     except (CaseError, ValueError) as exc:
         raise _study_problem(exc) from None
     limit = settings.limits.max_study_cases
-    if len(cases) > limit:
+    if len(expanded) > limit:
         raise Problem(
             422,
-            f"the study expands into {len(cases)} cases, more than this service's limit of "
+            f"the study expands into {len(expanded)} cases, more than this service's limit of "
             f"{limit}",
             type="urn:frde:problem:cost-limit",
             title="Study exceeds a service limit",
-            errors=[{"field": "sweep", "message": f"{len(cases)} cases > {limit}"}],
+            errors=[{"field": "sweep", "message": f"{len(expanded)} cases > {limit}"}],
         )
-    prepared = []
-    for i, case in enumerate(cases):
+    prepared, labels = [], []
+    for i, ex in enumerate(expanded):
         try:
-            p = prepare(case, settings.limits)
+            p = prepare(ex.case, settings.limits)
         except CaseError as exc:
             raise case_problem(exc, prefix=f"cases[{i}].") from None
         prepared.append((p.case, p.hash))
-    dump = study.model_dump(mode="json") if hasattr(study, "model_dump") else data
-    name = str(getattr(study, "name", None) or data.get("name") or "study")
+        labels.append({"label": ex.label, "params": ex.params})
+    record = {"study": study.model_dump(mode="json"), "cases": labels}  # cases: in job order
     try:
         return store.create_study(
-            name,
-            dump,
+            study.name,
+            record,
             prepared,
             max_attempts=settings.max_attempts,
             idempotency_key=key,
@@ -185,10 +188,27 @@ def get_table(study_id: str, store: StoreDep):
             type="urn:frde:problem:not-finished",
             title="Study not finished",
         )
-    table = _studies("table")
-    results = [r for j in jobs if (r := store.result(j)[0]) is not None]
+    table, sstore = _studies("table"), _studies("store")
+    from solver.case import parse_case
+
+    meta = study.spec.get("cases", [])
+    outcomes = [
+        sstore.CaseOutcome(
+            label=m["label"], params=m["params"], case=parse_case(j.case), hash=j.case_hash,
+            result=store.result(j)[0] if j.status in (Status.succeeded, Status.failed) else None,
+            error=j.error if j.status == Status.cancelled or j.error else None,
+        )
+        for m, j in zip(meta, jobs, strict=False)
+    ]  # fmt: skip
+    tmp = Path(store.path).parent / "tmp" / f"{uuid.uuid4()}.csv"
+    tmp.parent.mkdir(exist_ok=True)
+    try:
+        table.write_table(outcomes, tmp)
+        text = tmp.read_text()
+    finally:
+        tmp.unlink(missing_ok=True)
     return Response(
-        table.table_csv(results),
+        text,
         media_type="text/csv",
         headers={"Content-Disposition": f'attachment; filename="{study.id}.csv"'},
     )

@@ -300,18 +300,28 @@ def test_study_flow(client, store, settings, fake_studies):
     got = client.get(f"/v1/studies/{body['id']}").json()
     assert got["status"] == "finished" and got["counts"]["succeeded"] == 3
     assert got["progress"] == 1.0
-    csv = client.get(f"/v1/studies/{body['id']}/table.csv")
-    assert csv.status_code == 200 and csv.headers["content-type"].startswith("text/csv")
-    assert csv.text.splitlines() == ["voltage_V", "500", "500", "500"]
+    r = client.get(f"/v1/studies/{body['id']}/table.csv")
+    assert r.status_code == 200 and r.headers["content-type"].startswith("text/csv")
+    import csv
+    import io
+
+    rows = list(csv.DictReader(io.StringIO(r.text)))
+    assert len(rows) == 3 and all(row["voltage_V"] == "500" for row in rows)  # one step each
+    assert len({row["case"] for row in rows}) == 3
 
 
 def test_study_errors(make_client, fake_studies):
     client = make_client(limits=Limits(max_study_cases=2))
-    assert_problem(client.post("/v1/studies", json={"name": "x"}), 422, "base")
+    assert_problem(client.post("/v1/studies", json={"name": "x", "bogus": 1}), 422, "bogus")
+    assert_problem(client.post("/v1/studies", json=[1]), 422)
     big = {"name": "v", "base": CASE, "sweep": {"loading.voltage_V": [1, 2, 3]}}
     assert_problem(client.post("/v1/studies", json=big), 422, "sweep")
     bad = {"name": "v", "base": CASE, "sweep": {"loading.increments": [1, 0]}}
-    assert_problem(client.post("/v1/studies", json=bad), 422, "cases[1].loading.increments")
+    body = assert_problem(client.post("/v1/studies", json=bad), 422)
+    assert "increments" in body["detail"]
+    huge = {"name": "v", "base": CASE, "sweep": {"loading.increments": [1000]}}
+    body = assert_problem(client.post("/v1/studies", json=huge), 422, "cases[0].loading.increments")
+    assert body["type"] == "urn:frde:problem:cost-limit"
 
 
 def test_solver_missing_is_503_not_500(client, monkeypatch):
