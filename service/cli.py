@@ -16,7 +16,9 @@ from solver import __version__
 COMMANDS = [
     "service.cli_point",
     "service.cli_calibrate",
+    "service.cli_solve",
     "service.cli_sweep",
+    "service.cli_serve",
 ]
 
 

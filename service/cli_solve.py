@@ -1,0 +1,101 @@
+"""``frde solve CASE.toml --json OUT.json [--h5 FIELDS.h5] [--quiet]``: one case end to end."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+EXIT_FAILED = 1
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "solve",
+        help="solve one case file (TOML or JSON)",
+        description="Solve one actuator case. Writes the result JSON (status, steps, provenance) "
+        "and optionally the fields (HDF5 + XDMF for ParaView). Exit code 0 for completed and "
+        "limit_point runs, 1 for failed, 2 for bad input.",
+    )
+    p.add_argument("case", type=Path, help="case file (.toml or .json)")
+    p.add_argument("--json", type=Path, dest="json_out", help="write the result JSON here")
+    p.add_argument("--h5", type=Path, help="write the fields here (HDF5, with an .xdmf sidecar)")
+    p.add_argument("--quiet", action="store_true", help="no progress or table on the terminal")
+    p.set_defaults(func=run)
+
+
+def write_json_atomic(path: Path, data: dict) -> None:
+    """Write JSON to a temp file beside ``path``, then rename it into place."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w") as f:
+            json.dump(data, f, indent=2)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _progress_printer(quiet: bool):
+    t0 = time.perf_counter()
+
+    def show(p: dict) -> None:
+        if quiet:
+            return
+        load = ", ".join(
+            f"{k} {p[k]:.6g}" for k in ("voltage_V", "stretch") if isinstance(p.get(k), float)
+        )
+        print(
+            f"  [{100 * p['fraction']:5.1f} %] step {p['step']}: {load}"
+            f" ({p['newton_iterations']} Newton iterations, {time.perf_counter() - t0:.1f} s)",
+            file=sys.stderr,
+            flush=True,
+        )
+
+    return show
+
+
+def _table(result: dict) -> str:
+    steps = result["steps"]
+    if not steps:
+        return "(no converged step)"
+    keys = [k for k in steps[0] if k != "newton_iterations"]
+    lines = ["  ".join(f"{k:>18}" for k in keys)]
+    for s in steps:
+        lines.append("  ".join(f"{s.get(k, float('nan')):>18.6g}" for k in keys))
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    from solver.case import load_case
+    from solver.run import resolve_case, solve_case
+
+    case = resolve_case(load_case(args.case))
+    if not args.quiet:
+        m = case.mesh
+        print(
+            f"frde solve {args.case}: {case.problem}, mesh {m.elements_length} x "
+            f"{m.elements_width} x {m.elements_per_layer} (order {m.order})",
+            file=sys.stderr,
+        )
+    result = solve_case(case, fields_path=args.h5, progress=_progress_printer(args.quiet))
+    if args.json_out is not None:
+        write_json_atomic(args.json_out, result)
+    if not args.quiet:
+        print(_table(result))
+        prov = result["provenance"]
+        print(
+            f"status: {result['status']}"
+            + (f" ({result['message']})" if result["message"] else "")
+            + f"; {prov['dofs']} DOFs, {prov['newton_iterations']} Newton iterations, "
+            f"{prov['wall_s']:.1f} s",
+            file=sys.stderr,
+        )
+    return EXIT_FAILED if result["status"] == "failed" else 0
