@@ -82,6 +82,9 @@ class MeshSpec(_Spec):
     elements_per_layer: int = Field(..., ge=1, le=50)
     order: Literal[2, 27] = 2
     grading: float = Field(1.0, ge=0.0, le=1.0, description="0 uniform .. 1 cosine along X")
+    grading_width: float = Field(
+        0.0, ge=0.0, le=1.0, description="0 uniform .. 1 cosine across the width (bilayer)"
+    )
 
 
 class SolverSpec(_Spec):

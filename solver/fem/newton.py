@@ -223,6 +223,17 @@ def solve(
                 )
                 if not np.isfinite(nr):
                     return False, q_, it, uf, r, "non-finite residual"
+                # fail fast: an increment still far from equilibrium after many iterations will
+                # not converge; cutting it back now is cheaper than using every iteration
+                if (it > 8 and nr > 0.1 * fref) or (it > 15 and nr > 1e-4 * fref):
+                    return (
+                        False,
+                        q_,
+                        it,
+                        uf,
+                        r,
+                        f"residual still {nr / fref:.1e} of the force scale",
+                    )
                 # converged on the residual, or on an increment at round-off level
                 if nr <= opt.rtol * fref or (dq_inf <= 1e-12 * length and nr <= 1e-5 * fref):
                     return True, q_, it - 1, uf, r, ""

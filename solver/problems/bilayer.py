@@ -16,16 +16,30 @@ import numpy as np
 from solver.case import BilayerCase, MeshSpec
 from solver.fem.assembly import Region
 from solver.fem.constraints import Dirichlet, constant
+from solver.fem.mesh import graded_coordinates
 from solver.fem.newton import Report, Stage
 from solver.problems.common import ProblemSetup, box_mesh, newton_options, reaction
 
 DEFAULT_MESH = MeshSpec(
-    elements_length=30, elements_width=2, elements_per_layer=1, order=2, grading=1.0
+    elements_length=60, elements_width=4, elements_per_layer=1, order=2, grading=1.0
 )
+"""The default for a free tip; ``default_mesh`` refines it where the convergence study
+(docs/convergence.md) shows it must: across the width when the fibres run near the length
+(they make the strip curve across its width), along the length for a blocked tip (the
+blocking force converges slowly in the boundary layer at the blocked face)."""
 
 
 def default_mesh(case: BilayerCase) -> MeshSpec:
-    return DEFAULT_MESH
+    """The converged default mesh of a bilayer case (within 1 % at 4 kV, docs/convergence.md)."""
+    angle = case.active.fiber_angle_deg
+    stiff_along_length = angle is not None and angle < 22.5
+    blocked = case.loading.tip == "blocked"
+    return DEFAULT_MESH.model_copy(
+        update={
+            "elements_length": 96 if blocked else 60,
+            "elements_width": 8 if (stiff_along_length or blocked) else 4,
+        }
+    )
 
 
 def build(case: BilayerCase, symmetric: bool | None = None) -> ProblemSetup:
@@ -39,6 +53,9 @@ def build(case: BilayerCase, symmetric: bool | None = None) -> ProblemSetup:
     ny = ms.elements_width // 2 if symmetric else ms.elements_width
     width = W / 2 if symmetric else W
     n = ms.elements_per_layer
+    # across the width: cosine-graded towards the free edges Y = 0 and Y = W; the half model
+    # keeps the half 0 <= Y <= W/2 of the full-width spacing
+    y_edges = graded_coordinates(W, ms.elements_width, ms.grading_width)[: ny + 1]
     mesh = box_mesh(
         L,
         width,
@@ -47,6 +64,7 @@ def build(case: BilayerCase, symmetric: bool | None = None) -> ProblemSetup:
         ny,
         ms.order,
         ms.grading,
+        y_edges=y_edges,
     )
     active, passive = case.active.build(), case.passive.build()
     field = np.array([0.0, 0.0, ld.voltage_V / ta])

@@ -44,15 +44,19 @@ def box_mesh(
     order: int,
     grading: float,
     y0: float = 0.0,
+    y_edges: np.ndarray | None = None,
 ) -> Mesh:
-    """Layered box [0, length] x [y0, y0 + width] x stacked layers (name, thickness, elements)."""
+    """Layered box [0, length] x [y0, y0 + width] x stacked layers (name, thickness, elements).
+
+    X is graded by ``grading`` (0 uniform .. 1 cosine); Y is uniform unless ``y_edges`` (mm)
+    gives the element boundaries."""
     z, zs = 0.0, []
     for name, t, n in layers:
         zs.append((name, np.linspace(z, z + t, n + 1)))
         z += t
     return layered_box(
         graded_coordinates(length, n_length, grading),
-        y0 + np.linspace(0.0, width, n_width + 1),
+        y0 + (np.linspace(0.0, width, n_width + 1) if y_edges is None else np.asarray(y_edges)),
         zs,
         CELL_TYPES[order],
     )

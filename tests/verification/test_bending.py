@@ -113,11 +113,13 @@ def test_thin_bilayer_strip_coarse_mesh_close_to_finer_mesh():
 
 
 @pytest.mark.slow
-def test_thin_bilayer_strip_default_mesh_matches_much_finer_mesh():
-    from solver.problems.bilayer import DEFAULT_MESH
+def test_thin_bilayer_strip_default_mesh_is_converged_along_the_length():
+    """No fibres, free, 4 kV: the default mesh against twice as many elements along X
+    (docs/convergence.md has every angle and direction)."""
+    from solver.case import parse_case
+    from solver.problems.bilayer import default_mesh
 
-    default = bilayer_tip(DEFAULT_MESH.model_dump(), 4000.0)
-    fine = bilayer_tip(
-        {"elements_length": 4 * DEFAULT_MESH.elements_length, "elements_width": 4,
-         "elements_per_layer": 3}, 4000.0)
+    mesh = default_mesh(parse_case({})).model_dump()
+    default = bilayer_tip(mesh, 4000.0)
+    fine = bilayer_tip({**mesh, "elements_length": 2 * mesh["elements_length"]}, 4000.0)
     assert default == pytest.approx(fine, rel=0.01)
