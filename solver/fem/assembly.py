@@ -80,6 +80,12 @@ class Assembler:
         Returns (r, r_abs, Ke) with Ke (ne, 3nn, 3nn) in element dof order, or None.
         Raises NonPositiveJacobian if any det F <= 0.
         """
+        # a trial Newton state far from equilibrium may overflow the fibre exponential: the
+        # caller sees the non-finite residual and cuts the step back, so no warning is due
+        with np.errstate(over="ignore", invalid="ignore"):
+            return self._assemble(u, field_scale, tangent)
+
+    def _assemble(self, u: np.ndarray, field_scale: float, tangent: bool):
         ne, nn = self.mesh.n_elements, self.nn
         Re = np.empty((ne, nn, 3))
         Ke = np.empty((ne, 3 * nn, 3 * nn)) if tangent else None

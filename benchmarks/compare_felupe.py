@@ -1,0 +1,73 @@
+"""frde against FElupe on BENCHMARKS B3a (no fibres, 0-4 kV), both timed as whole processes.
+
+It installs nothing. Make the peer's venv first (see ../shared/peers/README.md):
+
+    python3 -m venv .venv-felupe && .venv-felupe/bin/pip install felupe==11.3.0 tensortrax==0.29.0
+
+then
+
+    python benchmarks/compare_felupe.py --peer-python .venv-felupe/bin/python \\
+        --peer-script ../shared/peers/felupe_bilayer.py
+
+The peer runs at its cheapest setting within 1 % of its own converged u_z(4 kV) (hex20,
+50 x 2 x 1, 32 increments); frde runs `frde solve` on the same case with its default mesh and
+eps_r = 3.23 (the peer's value).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+CASE = """problem = "bilayer"
+[active]
+material = "cotton-silicone"
+eps_r = 3.23
+[loading]
+voltage_V = 4000.0
+increments = 4
+tip = "free"
+"""
+
+
+def timed(cmd: list[str], env=None) -> tuple[float, str]:
+    t0 = time.perf_counter()
+    out = subprocess.run(cmd, capture_output=True, text=True, env=env, check=True)
+    return time.perf_counter() - t0, out.stdout
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--peer-python", required=True, type=Path)
+    ap.add_argument("--peer-script", required=True, type=Path)
+    ap.add_argument("--peer-args", default="--elements hex20 --nx 50 --ny 2 --nz-per-layer 1 "
+                    "--increments 32 --solver scipy")
+    args = ap.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        case = Path(tmp) / "b3a.toml"
+        case.write_text(CASE)
+        out = Path(tmp) / "frde.json"
+        t_frde, _ = timed([sys.executable, "-m", "service.cli", "solve", str(case), "--json",
+                           str(out), "--quiet"], env={**os.environ})
+        r = json.loads(out.read_text())
+        t_peer, peer_out = timed([str(args.peer_python), str(args.peer_script),
+                                  *args.peer_args.split()])
+        p = json.loads(peer_out.strip().splitlines()[-1])
+    uz_frde = r["steps"][-1]["tip_uz_mm"]
+    uz_peer = p["uz_tip_mm"]["4000"]
+    print(f"{'code':8} {'process s':>10} {'DOFs':>7} {'Newton its':>10} {'u_z(4 kV) mm':>13}")
+    print(f"{'frde':8} {t_frde:10.1f} {r['provenance']['dofs']:>7} "
+          f"{r['provenance']['newton_iterations']:>10} {uz_frde:13.4f}")
+    print(f"{'FElupe':8} {t_peer:10.1f} {p['dofs']:>7} {p['newton_iterations']:>10}"
+          f" {uz_peer:13.4f}")
+    print(f"speed-up (FElupe / frde): {t_peer / t_frde:.2f}x")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,78 @@
+"""Solver benchmark (not a test): a hyperelastic block 100 x 10 x 0.5 mm, cotton-silicone
+matrix (no fibres, no field), clamped at X = 0, the tip face X = 100 pulled to u_z = 20 mm in 5
+steps, on a sequence of meshes. Prints DOFs, wall time, Newton iterations, time per iteration
+split into assembly and linear solve, peak memory and the tip reaction.
+
+    python benchmarks/solver_bench.py [--solver scipy|pardiso] [--meshes 20x2x2,40x4x2,...]
+
+Each mesh runs in a child process so that its peak memory (max RSS) is its own.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import subprocess
+import sys
+import time
+
+
+def run_one(nx: int, ny: int, nz: int, solver: str) -> dict:
+    import numpy as np
+
+    from solver.fem.assembly import Assembler, Region
+    from solver.fem.constraints import Dirichlet, constant, ramp
+    from solver.fem.mesh import graded_coordinates, layered_box
+    from solver.fem.newton import NewtonOptions, Stage, solve
+    from solver.material import preset
+
+    L, W, T = 100.0, 10.0, 0.5
+    mesh = layered_box(graded_coordinates(L, nx, 1.0), np.linspace(0, W, ny + 1),
+                       [("block", np.linspace(0, T, nz + 1))], "hexahedron20")
+    asm = Assembler(mesh, {"block": Region(mesh.regions["block"], preset("cotton-silicone"),
+                                           np.zeros(3))})
+    clamp = mesh.nodes_where(lambda x, y, z: np.isclose(x, 0))
+    tip = mesh.nodes_where(lambda x, y, z: np.isclose(x, L))
+    stage = Stage("pull", 5, [Dirichlet(clamp, c, constant(0.0)) for c in range(3)]
+                  + [Dirichlet(tip, 2, ramp(0.0, 20.0))])
+    t0 = time.perf_counter()
+    res = solve(asm, [stage], NewtonOptions(linear_solver=solver))
+    wall = time.perf_counter() - t0
+    its = sum(1 for h in res.history if h["iteration"] > 0)
+    rz = float(res.reports[-1].internal_force.reshape(-1, 3)[tip, 2].sum())
+    return {
+        "mesh": f"{nx}x{ny}x{nz}", "dofs": asm.ndof, "status": res.status, "wall_s": wall,
+        "newton_iterations": its,
+        "assembly_s_per_it": res.timings["assembly_s"] / max(its, 1),
+        "linear_s_per_it": res.timings["linear_solve_s"] / max(its, 1),
+        "tip_reaction_z_N": rz, "linear_solver": res.linear_solver,
+        "peak_rss_MiB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--solver", default="auto")
+    ap.add_argument("--meshes", default="20x2x2,40x4x2,80x4x2,120x6x2")
+    ap.add_argument("--child", default=None, help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.child:
+        nx, ny, nz = (int(v) for v in args.child.split("x"))
+        print(json.dumps(run_one(nx, ny, nz, args.solver)))
+        return
+    print(f"{'mesh':>10} {'DOFs':>7} {'wall s':>8} {'its':>4} {'asm s/it':>9} {'lin s/it':>9}"
+          f" {'asm %':>6} {'MiB':>6} {'tip R_z N':>11} solver")
+    for m in args.meshes.split(","):
+        out = subprocess.run([sys.executable, __file__, "--child", m, "--solver", args.solver],
+                             capture_output=True, text=True, check=True)
+        r = json.loads(out.stdout.strip().splitlines()[-1])
+        it = r["assembly_s_per_it"] + r["linear_s_per_it"]
+        print(f"{r['mesh']:>10} {r['dofs']:>7} {r['wall_s']:8.2f} {r['newton_iterations']:>4}"
+              f" {r['assembly_s_per_it']:9.3f} {r['linear_s_per_it']:9.3f}"
+              f" {100 * r['assembly_s_per_it'] / it:6.1f} {r['peak_rss_MiB']:6.0f}"
+              f" {r['tip_reaction_z_N']:11.5g} {r['linear_solver']}", flush=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,177 @@
+"""The actuator problems end to end on coarse meshes, with physics that can fail; case files."""
+
+import json
+import re
+
+import numpy as np
+import pytest
+
+from service.cli import main as frde
+from solver.case import CaseError, load_case, parse_case
+from solver.homogeneous import pure_shear as hom_pure_shear
+from solver.problems import bilayer
+from solver.run import resolve_case, solve_case
+
+COARSE = {"elements_length": 12, "elements_width": 2, "elements_per_layer": 1}
+
+
+def bilayer_case(angle=None, tip="free", volt=2000.0, inc=2, mesh=COARSE):
+    return {
+        "active": {"fiber_angle_deg": angle},
+        "loading": {"voltage_V": volt, "increments": inc, "tip": tip},
+        "mesh": mesh,
+    }
+
+
+def test_bilayer_free_bends_towards_the_passive_side_monotonically():
+    r = solve_case(bilayer_case(inc=3))
+    assert r["status"] == "completed"
+    uz = [s["tip_uz_mm"] for s in r["steps"]]
+    assert [s["voltage_V"] for s in r["steps"]] == pytest.approx([2000 / 3, 4000 / 3, 2000])
+    assert all(u < 0 for u in uz) and uz[0] > uz[1] > uz[2]  # deeper with the voltage
+    # no external force: the clamp carries no net Z force
+    assert all(abs(s["clamp_force_z_N"]) < 1e-9 for s in r["steps"])
+    prov = r["provenance"]
+    assert prov["dofs"] > 0 and "half model" in prov["symmetry"] and prov["version"]
+
+
+def test_zero_degree_fibres_deflect_less_than_none():
+    none = solve_case(bilayer_case())["steps"][-1]["tip_uz_mm"]
+    zero = solve_case(bilayer_case(0.0))["steps"][-1]["tip_uz_mm"]
+    assert abs(zero) < 0.5 * abs(none)
+
+
+def test_symmetric_half_model_equals_full_model():
+    case = resolve_case(bilayer_case(30.0, volt=1500.0, inc=1))
+    from solver.fem.assembly import Assembler
+    from solver.fem.newton import solve
+
+    out = []
+    for sym in (True, False):
+        s = bilayer.build(case, symmetric=sym)
+        res = solve(Assembler(s.mesh, s.regions), s.stages, s.options)
+        out.append(s.step_values(res.reports[-1]))
+    assert out[0]["tip_uz_mm"] == pytest.approx(out[1]["tip_uz_mm"], rel=1e-7)
+    assert out[0]["tip_ux_mm"] == pytest.approx(out[1]["tip_ux_mm"], rel=1e-6)
+
+
+def test_blocked_tip_reactions_balance():
+    r = solve_case(bilayer_case(90.0, tip="blocked"))
+    assert r["status"] == "completed"
+    for s in r["steps"]:
+        assert s["tip_uz_mm"] == 0.0
+        assert s["blocking_force_N"] > 0
+        # the tip and clamp reactions balance (no other Z force acts)
+        assert s["blocking_force_N"] == pytest.approx(abs(s["clamp_force_z_N"]), rel=1e-6)
+    f = [s["blocking_force_N"] for s in r["steps"]]
+    assert f[1] > f[0]
+
+
+def test_pure_shear_stage_one_force_and_actuation():
+    case = {"problem": "pure_shear", "loading": {"voltage_V": 3000.0, "increments": 3}}
+    r = solve_case(case)
+    assert r["status"] == "completed"
+    s = r["steps"]
+    assert s[0]["voltage_V"] == 0.0 and s[0]["stretch_vertical"] == pytest.approx(2.36)
+    lam = [x["stretch_vertical"] for x in s]
+    assert all(b > a for a, b in zip(lam, lam[1:], strict=False))  # the strip extends
+    # the dead load is the clamp force at the end of stage 1; it is close to the homogeneous
+    # pure-shear force, but not equal: the free edges X = 0, 60 and the clamp corners (a
+    # stress singularity where a clamp meets a free edge) make it a few per cent higher
+    hom = hom_pure_shear(parse_case(case).material.build(), 2.0, 2.36, voltage_V=[0.0])
+    assert s[0]["dead_load_N"] == pytest.approx(hom.dead_load_N, rel=0.06)
+    assert all(x["dead_load_N"] == pytest.approx(s[0]["dead_load_N"]) for x in s)
+
+
+def test_tensile_gauge_stress_matches_homogeneous_uniaxial():
+    case = {
+        "problem": "tensile",
+        "material": {"fiber_angle_deg": 15.0},
+        "loading": {"stretch": 1.2, "increments": 2},
+        "mesh": {"elements_length": 12, "elements_width": 2, "elements_per_layer": 2},
+    }
+    r = solve_case(case)
+    assert r["status"] == "completed"
+    for s in r["steps"]:
+        assert s["stretch"] > 1.0
+        assert s["nominal_stress_MPa"] == pytest.approx(s["homogeneous_stress_MPa"], rel=0.02)
+
+
+def test_default_mesh_is_filled_in_and_hashed():
+    case = resolve_case({})
+    assert case.mesh is not None and case.mesh.elements_length >= 30
+    blocked = resolve_case({"loading": {"tip": "blocked"}})
+    assert blocked.mesh.elements_length > case.mesh.elements_length
+
+
+@pytest.mark.parametrize(
+    "data,field",
+    [
+        ({"geometry": {"length_mm": "long"}}, "geometry.length_mm"),  # wrong type
+        ({"geometry": {"lenght_mm": 100}}, "geometry.lenght_mm"),  # unknown field
+        ({"colour": "red"}, "colour"),
+        ({"geometry": {"active_thickness_mm": -0.25}}, "geometry.active_thickness_mm"),
+        ({"active": {"fiber_angle_deg": 120}}, "active.fiber_angle_deg"),
+        ({"loading": {"increments": 0}}, "loading.increments"),
+        ({"loading": {"tip": "sideways"}}, "loading.tip"),
+        ({"problem": "torsion"}, "problem"),
+        (
+            {"mesh": {"elements_length": 0, "elements_width": 2, "elements_per_layer": 1}},
+            "mesh.elements_length",
+        ),
+    ],
+)
+def test_bad_case_fields_are_named(data, field):
+    with pytest.raises(CaseError) as e:
+        parse_case(data)
+    assert any(err["field"] == field for err in e.value.errors), e.value.errors
+    assert re.search(re.escape(field), str(e.value))
+
+
+def test_frde_solve_cli(tmp_path, capsys):
+    case = tmp_path / "case.toml"
+    case.write_text(
+        'problem = "bilayer"\n[loading]\nvoltage_V = 1000.0\nincrements = 1\n'
+        "[mesh]\nelements_length = 8\nelements_width = 2\nelements_per_layer = 1\n"
+    )
+    out = tmp_path / "out.json"
+    assert (
+        frde(["solve", str(case), "--json", str(out), "--h5", str(tmp_path / "f.h5"), "--quiet"])
+        == 0
+    )
+    r = json.loads(out.read_text())
+    assert r["status"] == "completed" and len(r["steps"]) == 1
+    assert r["case"]["mesh"]["elements_length"] == 8
+    assert (tmp_path / "f.h5").exists() and (tmp_path / "f.xdmf").exists()
+    assert not list(tmp_path.glob(".*.tmp"))  # nothing half-written left behind
+    # bad input: exit 2 with the field named, no traceback
+    bad = tmp_path / "bad.toml"
+    bad.write_text('problem = "bilayer"\n[loading]\nincrements = 0\n')
+    capsys.readouterr()
+    assert frde(["solve", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert "loading.increments" in err and "Traceback" not in err
+    assert frde(["solve", str(tmp_path / "missing.toml")]) == 2
+
+
+def test_limit_point_keeps_converged_steps_and_exits_zero(tmp_path):
+    """A pure-shear strip driven far past its dead-load fold ends at a limit point, keeping
+    every converged step; `frde solve` still exits 0."""
+    case = tmp_path / "vhb.toml"
+    case.write_text('problem = "pure_shear"\n[loading]\nvoltage_V = 12000.0\nincrements = 6\n')
+    out = tmp_path / "r.json"
+    assert frde(["solve", str(case), "--json", str(out), "--quiet"]) == 0
+    r = json.loads(out.read_text())
+    assert r["status"] == "limit_point" and "voltage_V" in r["message"]
+    assert len(r["steps"]) >= 2 and r["steps"][0]["voltage_V"] == 0.0
+    assert np.all(np.diff([s["stretch_vertical"] for s in r["steps"]]) > 0)
+
+
+def test_load_case_reads_toml_and_json(tmp_path):
+    p = tmp_path / "c.json"
+    p.write_text(json.dumps({"problem": "tensile"}))
+    assert load_case(p).problem == "tensile"
+    q = tmp_path / "c.toml"
+    q.write_text("problem = 'bilayer'\n[geometry\n")
+    with pytest.raises(CaseError, match="c.toml"):
+        load_case(q)
