@@ -1,5 +1,6 @@
 """``frde serve`` (the HTTP API plus N worker processes) and ``frde worker`` (more workers on the
-same data dir, from another terminal or machine)."""
+same data dir, from another terminal or machine). With ``--dask ADDRESS`` the workers are
+dispatcher threads that send the solves to a Dask cluster (``service.dask_executor``)."""
 
 from __future__ import annotations
 
@@ -37,12 +38,22 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="require 'Authorization: Bearer TOKEN' (also FRDE_TOKEN); "
         "without a value, generate one and print it",
     )
+    p.add_argument("--dask", metavar="ADDRESS", default=None, help=DASK_HELP)
     p.set_defaults(func=serve)
 
     w = sub.add_parser("worker", help="run workers against an existing data dir")
     w.add_argument("--data", default=None, help="data dir shared with `frde serve`")
-    w.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
+    w.add_argument("--workers", type=int, default=None, help="worker processes (default 1)")
+    w.add_argument("--dask", metavar="ADDRESS", default=None, help=DASK_HELP)
     w.set_defaults(func=worker)
+
+
+DASK_DISPATCHERS = 32  # --dask: default most jobs in flight (dispatcher threads)
+DASK_HELP = (
+    "send the solves to the Dask scheduler at ADDRESS (e.g. tcp://scheduler:8786); --workers is "
+    f"then the most jobs in flight (default {DASK_DISPATCHERS}), never more than the cluster's "
+    "threads"
+)
 
 
 class WorkerPool:
@@ -96,6 +107,67 @@ class WorkerPool:
         self._stop.set()
 
 
+class DaskDispatchers:
+    """The ``--dask`` workers: N ``Worker`` threads in this process, sharing one Dask client.
+
+    Each is the same ``Worker`` as a local worker process (claim with a lease, heartbeat,
+    cancel, timeout, commit once), with a ``DaskExecutor`` in place of the child process; it
+    claims a job only while the cluster has a free thread. Same interface as ``WorkerPool``.
+    """
+
+    def __init__(self, settings: Settings, address: str, n: int | None):
+        self.settings, self.address = settings, address
+        self.n = DASK_DISPATCHERS if n is None else n
+        self._stop = threading.Event()
+        self._threads: list[threading.Thread] = []
+        self.client = None
+
+    def start(self) -> None:
+        from distributed import Client
+
+        from service.dask_executor import DaskExecutor
+        from service.store import Store
+        from service.worker import Worker
+
+        self.client = Client(self.address, set_as_default=False)
+        executor = DaskExecutor(self.client)
+        store = Store(self.settings.db_path)
+        for i in range(self.n):
+            worker = Worker(store, self.settings, executor)
+            t = threading.Thread(target=self._run, args=(worker,), name=f"frde-dask-{i}")
+            t.start()
+            self._threads.append(t)
+
+    def _run(self, worker) -> None:
+        while not self._stop.is_set():
+            try:
+                worker.run(self._stop)
+            except Exception:  # a store or scheduler error: log it, keep dispatching
+                log.exception("dispatcher %s failed; restarting it", worker.id)
+                self._stop.wait(1.0)
+
+    def stop(self, timeout: float = 10.0) -> None:
+        self._stop.set()
+        for t in self._threads:
+            t.join(timeout)
+        if self.client is not None:
+            self.client.close()
+
+    def wait(self) -> None:
+        self._stop.wait()
+
+    def request_stop(self) -> None:
+        self._stop.set()
+
+
+def _pool(settings: Settings, n: int | None, dask: str | None, default: int):
+    if n is not None and n < (0 if dask is None else 1):
+        raise ValueError("--workers must be >= 0 (>= 1 with --dask)")
+    if dask:
+        return DaskDispatchers(settings, dask, n)
+    return WorkerPool(settings, default if n is None else n)
+
+
 def _settings(args: argparse.Namespace, **extra) -> Settings:
     return Settings.from_env(data=args.data, **extra)
 
@@ -112,17 +184,17 @@ def serve(args: argparse.Namespace) -> int:
         token = secrets.token_urlsafe(24)
         print(f"frde serve: token {token}", file=sys.stderr, flush=True)
     settings = _settings(args, token=token)
-    n = _default_workers() if args.workers is None else args.workers
-    if n < 0 or not 0 < args.port < 65536:
-        raise ValueError("--workers must be >= 0 and --port in 1..65535")
+    if not 0 < args.port < 65536:
+        raise ValueError("--port must be in 1..65535")
+    pool = _pool(settings, args.workers, args.dask, _default_workers())
     logs.configure(args.verbose)
     store = Store(settings.db_path)
     app = create_app(settings, store)
-    pool = WorkerPool(settings, n)
     pool.start()
     auth = "bearer token required" if settings.token else "no token"
-    log.info("frde serve on http://%s:%d (%d workers, data %s, %s)", args.host, args.port, n,
-             settings.data.resolve(), auth)  # fmt: skip
+    where = f"on the Dask cluster at {args.dask}" if args.dask else "local"
+    log.info("frde serve on http://%s:%d (%d workers, %s, data %s, %s)", args.host, args.port,
+             pool.n, where, settings.data.resolve(), auth)  # fmt: skip
     try:
         config = uvicorn.Config(
             app, host=args.host, port=args.port, log_level="warning", access_log=False
@@ -141,13 +213,13 @@ def worker(args: argparse.Namespace) -> int:
     if not settings.db_path.is_file():
         raise FileNotFoundError(f"no frde store at {settings.db_path} (start `frde serve` first)")
     Store(settings.db_path)  # schema check / migration in one place
-    if args.workers <= 1:
+    if args.dask is None and (args.workers or 1) <= 1:
         worker_main(settings, parent_bound=False)
         return 0
     from service import logs
 
     logs.configure(args.verbose)
-    pool = WorkerPool(settings, args.workers)
+    pool = _pool(settings, args.workers, args.dask, 1)
     pool.start()
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: pool.request_stop())

@@ -3,9 +3,9 @@
 A worker hands a case to an ``Executor`` and gets a ``SolveTask`` back; it polls the task for
 events (``("progress", dict)``, ``("result", dict)``, ``("error", str)``), and cancels it when the
 job is cancelled, times out or its lease is lost. ``LocalProcessExecutor`` runs each solve in a
-fresh spawned child process that can be killed at any time and dies with its parent; a Dask
-executor (issue 6) implements the same two methods with futures, the store staying the source of
-truth either way.
+fresh spawned child process that can be killed at any time and dies with its parent;
+``service.dask_executor.DaskExecutor`` implements the same two methods with Dask futures. Both run
+the solve through ``run_solve``; the store stays the source of truth either way.
 """
 
 from __future__ import annotations
@@ -39,6 +39,10 @@ class SolveTask(Protocol):
 class Executor(Protocol):
     def start(self, case: dict[str, Any], fields_path: str | None) -> SolveTask: ...
 
+    def has_capacity(self) -> bool:
+        """May a worker claim another job now? (A cluster says no while all its threads are
+        busy, so jobs wait in the store rather than on a lease.)"""
+
     def shutdown(self) -> None: ...
 
 
@@ -59,6 +63,22 @@ def _load(target: str):
     return getattr(importlib.import_module(module), name)
 
 
+def run_solve(target: str, case, fields_path, progress, should_stop, memory_mb=None) -> Event:
+    """Run the solve ``target`` names; every failure becomes an event, none escapes.
+
+    Returns ``("result", dict)`` or ``("error", str)``; progress goes to ``progress(dict)``. The one
+    solve wrapper of every executor (the local child and the Dask task).
+    """
+    try:
+        solve = _load(target)
+        result = solve(case, fields_path=fields_path, progress=progress, should_stop=should_stop)
+        return ("result", result)
+    except MemoryError:
+        return ("error", f"out of memory (the job memory limit is {memory_mb} MB)")
+    except BaseException as exc:  # noqa: BLE001 - every failure is reported, none escapes
+        return ("error", f"{type(exc).__name__}: {exc}")
+
+
 def _child(target: str, case, fields_path, conn, memory_mb: int | None, parent: int) -> None:
     """The solver child: run the solve, send progress and the result (or the error) back."""
     die_with_parent()
@@ -72,18 +92,16 @@ def _child(target: str, case, fields_path, conn, memory_mb: int | None, parent: 
         limit = memory_mb * 1024 * 1024
         resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
     try:
-        solve = _load(target)
-        result = solve(
-            case,
-            fields_path=fields_path,
-            progress=lambda p: conn.send(("progress", dict(p))),
-            should_stop=lambda: os.getppid() != parent,
+        conn.send(
+            run_solve(
+                target,
+                case,
+                fields_path,
+                progress=lambda p: conn.send(("progress", dict(p))),
+                should_stop=lambda: os.getppid() != parent,
+                memory_mb=memory_mb,
+            )
         )
-        conn.send(("result", result))
-    except MemoryError:
-        conn.send(("error", f"out of memory (the job memory limit is {memory_mb} MB)"))
-    except BaseException as exc:  # noqa: BLE001 - every failure is reported, none escapes
-        conn.send(("error", f"{type(exc).__name__}: {exc}"))
     finally:
         conn.close()
 
@@ -156,6 +174,9 @@ class LocalProcessExecutor:
         proc.start()
         send.close()  # only the child writes; EOF tells us it is gone
         return _ProcessTask(proc, recv)
+
+    def has_capacity(self) -> bool:
+        return True  # one child per worker process: the worker's own loop is the bound
 
     def shutdown(self) -> None:
         pass

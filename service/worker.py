@@ -64,7 +64,7 @@ class Worker:
         try:
             while not stop.is_set():
                 self._seen(None)
-                if not self.run_one(stop):
+                if not self.executor.has_capacity() or not self.run_one(stop):
                     stop.wait(self.settings.poll_s)
         finally:
             self.store.worker_gone(self.id)
