@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import concurrent.futures as cf
+import contextlib
 import os
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 from typing import TextIO
 
@@ -14,8 +17,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         "sweep",
         help="run a parameter study (resumable) and write a CSV table and plots",
         description="Run every case of a study file that the output directory does not hold "
-        "yet, in local worker processes, then write table.csv and PNG plots there. A study "
-        "shipped with frde can be named without a path, e.g. 'frde sweep quickstart.toml'.",
+        "yet, in local worker processes (or on a Dask cluster), then write table.csv and PNG "
+        "plots there. A study shipped with frde can be named without a path, e.g. "
+        "'frde sweep quickstart.toml'.",
     )
     p.add_argument("study", help="the study file (TOML)")
     p.add_argument(
@@ -25,7 +29,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="local worker processes (default: the number of CPUs, at most the cases to run)",
     )
     p.add_argument("--out", default=None, help="output directory (default: frde-out/<study name>)")
-    p.add_argument("--dask", metavar="ADDRESS", default=None, help="a Dask scheduler address")
+    p.add_argument(
+        "--dask",
+        metavar="ADDRESS",
+        default=None,
+        help="run the cases on the Dask scheduler at ADDRESS (e.g. tcp://host:8786) instead of "
+        "local processes (--workers is then ignored)",
+    )
     p.add_argument("--no-fields", action="store_true", help="do not write the HDF5 fields")
     p.add_argument("--retry-failed", action="store_true", help="rerun cases that failed")
     p.add_argument("--list", action="store_true", help="list the cases and exit (no solving)")
@@ -37,9 +47,9 @@ class TextProgress:
     """A plain-text progress bar on a stream: one updating line on a terminal, else one
     line per finished case (so logs stay readable)."""
 
-    def __init__(self, stream: TextIO = sys.stderr, width: int = 24):
-        self.stream, self.width = stream, width
-        self.tty = stream.isatty()
+    def __init__(self, stream: TextIO | None = None, width: int = 24):
+        self.stream, self.width = stream or sys.stderr, width  # sys.stderr now, not at import
+        self.tty = self.stream.isatty()
 
     def _bar(self, done: int, total: int) -> str:
         filled = self.width * done // max(total, 1)
@@ -64,6 +74,33 @@ class TextProgress:
         self.stream.flush()
 
 
+class DaskUnavailable(RuntimeError):
+    """--dask was given but the scheduler cannot be reached (or distributed is missing)."""
+
+
+@contextlib.contextmanager
+def dask_executor(address: str | None) -> Iterator[cf.Executor | None]:
+    """``distributed.Client(address).get_executor()`` for the sweep's one code path (None: the
+    local pool). Tasks are not pure (each submission runs) and not retried on exceptions;
+    a task whose worker is lost is re-run by the scheduler, and anything still missing is
+    solved by the next (resumed) sweep."""
+    if not address:
+        yield None
+        return
+    try:
+        from distributed import Client
+    except ImportError:
+        raise DaskUnavailable("--dask needs the 'dask' extra (pip install 'frde[dask]')") from None
+    try:
+        client = Client(address, set_as_default=False)
+    except (OSError, TimeoutError) as exc:
+        raise DaskUnavailable(f"cannot reach the Dask scheduler at {address}: {exc}") from None
+    try:
+        yield client.get_executor(pure=False)
+    finally:
+        client.close()
+
+
 def _print_errors(exc) -> None:
     print(f"frde sweep: error in the study file: {len(exc.errors)} problem(s)", file=sys.stderr)
     for e in exc.errors:
@@ -80,12 +117,6 @@ def run(args: argparse.Namespace) -> int:
         return 2
     if args.workers is not None and not 1 <= args.workers <= 1024:
         raise ValueError(f"--workers (= {args.workers}) must be in [1, 1024]")
-    if args.dask:
-        print(
-            "frde sweep: error: --dask is not yet available; run with local --workers",
-            file=sys.stderr,
-        )
-        return 2
     if args.list:
         for i, c in enumerate(expand(study), start=1):
             print(f"{i:4d}  {c.label}")
@@ -97,15 +128,17 @@ def run(args: argparse.Namespace) -> int:
     workers = args.workers or os.cpu_count() or 1
     progress = None if args.quiet else TextProgress()
     try:
-        report = run_study(
-            study,
-            out,
-            workers=workers,
-            progress=progress,
-            fields=not args.no_fields,
-            retry_failed=args.retry_failed,
-        )
-    except SolverUnavailable as exc:
+        with dask_executor(args.dask) as executor:
+            report = run_study(
+                study,
+                out,
+                workers=workers,
+                executor=executor,
+                progress=progress,
+                fields=not args.no_fields,
+                retry_failed=args.retry_failed,
+            )
+    except (SolverUnavailable, DaskUnavailable) as exc:
         print(f"frde sweep: error: {exc}", file=sys.stderr)
         return 1
     counts = ", ".join(f"{n} {status}" for status, n in sorted(report.counts.items()))

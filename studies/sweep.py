@@ -89,9 +89,20 @@ class SweepReport:
 
 
 def solve_task(case_data: dict[str, Any], case_key: str, out_dir: str, fields: bool) -> dict:
-    """Solve one case in a worker and commit its result to the store; returns the result."""
+    """Solve one case in a worker and commit its result to the store; returns the result.
+
+    Idempotent: a successful result already stored under ``case_key`` (a task re-run by Dask
+    after its worker was lost, or a resubmission) is returned without solving again. When
+    ``out_dir`` cannot be made on this machine (a Dask worker elsewhere), the result is only
+    returned, and the parent stores it."""
     run = _solver_run()
-    store = ResultStore(out_dir)
+    try:
+        store = ResultStore(out_dir)
+    except OSError:
+        return run.solve_case(parse_case(case_data))
+    stored = store.get(case_key)
+    if stored is not None and stored["status"] in ("completed", "limit_point"):
+        return stored
     partial = store.partial_dir(case_key) if fields else None
     fields_path = partial / f"{case_key}.h5" if partial is not None else None
     try:
@@ -179,6 +190,7 @@ class _Runner:
         limit = max(1, min(workers, len(self.todo))) if own else None
         queue = list(self.todo)
         suspects: set[str] = set()  # took part in a pool breakage: run alone next time
+        root = str(self.store.root.resolve())  # workers may run in another directory
         with _single_threaded_children(limit or 1):
             pool = local_executor(limit) if own else executor
             try:
@@ -188,9 +200,7 @@ class _Runner:
                         key = queue[0]
                         data = self.todo[key][0].case.model_dump(mode="json")
                         try:
-                            fut = pool.submit(
-                                self.task, data, key, str(self.store.root), self.fields
-                            )
+                            fut = pool.submit(self.task, data, key, root, self.fields)
                         except BrokenProcessPool:
                             broken = True
                             break

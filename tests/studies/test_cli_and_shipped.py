@@ -1,5 +1,7 @@
 """``frde sweep`` without the solver: clear errors for bad study files, and the shipped studies."""
 
+import socket
+
 import pytest
 
 from service.cli import main
@@ -71,8 +73,14 @@ def test_bad_study_files_exit_2_naming_the_field(tmp_path, capsys, text, field):
 def test_missing_file_dask_and_workers(tmp_path, capsys):
     code, _, err = run_cli(capsys, str(tmp_path / "none.toml"))
     assert code == 2 and "not found" in err and "quickstart.toml" in err
-    code, _, err = run_cli(capsys, "quickstart.toml", "--dask", "tcp://127.0.0.1:8786")
-    assert code == 2 and "not yet available" in err
+    import dask
+
+    with socket.socket() as s:  # a loopback port nobody listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    with dask.config.set({"distributed.comm.timeouts.connect": "1s"}):
+        code, _, err = run_cli(capsys, "quickstart.toml", "--dask", f"tcp://127.0.0.1:{port}")
+    assert code == 1 and "cannot reach the Dask scheduler" in err, err
     code, _, err = run_cli(capsys, "quickstart.toml", "--workers", "0")
     assert code == 2 and "--workers" in err
 
