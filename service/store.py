@@ -174,8 +174,9 @@ def _job(row: sqlite3.Row | tuple) -> Job:
     )
 
 
-def _dumps(obj: Any) -> str:
-    return json.dumps(obj, sort_keys=True, separators=(",", ":"), default=float)
+def _dumps(obj: Any, sort_keys: bool = True) -> str:
+    """Compact JSON; results keep the solver's key order (``table.csv``'s step columns)."""
+    return json.dumps(obj, sort_keys=sort_keys, separators=(",", ":"), default=float)
 
 
 class Store:
@@ -529,7 +530,7 @@ class Store:
                 con.execute(
                     "INSERT OR IGNORE INTO results (case_hash, status, result_json, fields_dir,"
                     " created_at) VALUES (?, ?, ?, ?, ?)",
-                    (case_hash, rstatus, _dumps(result), fields_dir, now),
+                    (case_hash, rstatus, _dumps(result, sort_keys=False), fields_dir, now),
                 )
                 stored = con.execute(
                     "SELECT status FROM results WHERE case_hash = ?", (case_hash,)
@@ -556,7 +557,7 @@ class Store:
                     "UPDATE jobs SET status = 'failed', finished_at = ?, result_status = ?,"
                     " result_json = ?, fields_dir = ?, error = ?, lease_owner = NULL,"
                     " lease_expires = NULL WHERE id = ?",
-                    (now, rstatus, _dumps(result), fields_dir, message, job_id),
+                    (now, rstatus, _dumps(result, sort_keys=False), fields_dir, message, job_id),
                 )
                 events.append({"job": job_id, "from": "running", "to": "failed",
                                "reason": message, "worker": worker_id})  # fmt: skip

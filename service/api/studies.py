@@ -188,8 +188,10 @@ def get_table(study_id: str, store: StoreDep):
             type="urn:frde:problem:not-finished",
             title="Study not finished",
         )
-    table, sstore = _studies("table"), _studies("store")
+    table, sstore, spec = _studies("table"), _studies("store"), _studies("spec")
     from solver.case import parse_case
+
+    paths = spec.param_paths(spec.parse_study(study.spec["study"]))  # the study's order
 
     meta = study.spec.get("cases", [])
     outcomes = [
@@ -203,7 +205,7 @@ def get_table(study_id: str, store: StoreDep):
     tmp = Path(store.path).parent / "tmp" / f"{uuid.uuid4()}.csv"
     tmp.parent.mkdir(exist_ok=True)
     try:
-        table.write_table(outcomes, tmp)
+        table.write_table(outcomes, tmp, paths)
         text = tmp.read_text()
     finally:
         tmp.unlink(missing_ok=True)
