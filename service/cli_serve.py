@@ -12,6 +12,7 @@ import secrets
 import signal
 import sys
 import threading
+from dataclasses import replace
 
 from service.settings import Settings
 
@@ -116,7 +117,9 @@ class DaskDispatchers:
     """
 
     def __init__(self, settings: Settings, address: str, n: int | None):
-        self.settings, self.address = settings, address
+        # absolute: the Dask workers write the fields there, from their own working directory
+        self.settings = replace(settings, data=settings.data.resolve())
+        self.address = address
         self.n = DASK_DISPATCHERS if n is None else n
         self._stop = threading.Event()
         self._threads: list[threading.Thread] = []

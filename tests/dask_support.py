@@ -90,6 +90,24 @@ def kill_busy_worker(client, prefix: str, timeout: float = 60.0, after: float = 
     raise AssertionError(f"no task {prefix}* ever ran")
 
 
+def local_table(study_file: Path, out: Path) -> list[dict[str, str]]:
+    """The study's table from the local process pool (2 workers): the reference."""
+    from studies.spec import load_study
+    from studies.sweep import run_study
+
+    with solver_env():
+        report = run_study(load_study(study_file), out, workers=2, fields=False)
+    assert report.ok and report.solved == N_CASES
+    return read_table(out / "table.csv")
+
+
+def slow_study(text: str = TINY, increments: int = 16) -> str:
+    """The same cases with more increments (about 1-2 s each): long enough to kill mid-way."""
+    return text.replace('name = "tiny-dask"', 'name = "slow"').replace(
+        "increments = 2", f"increments = {increments}"
+    )
+
+
 def read_table(path: Path) -> list[dict[str, str]]:
     with open(path, newline="") as fh:
         return list(csv.DictReader(fh))
@@ -98,7 +116,7 @@ def read_table(path: Path) -> list[dict[str, str]]:
 def assert_same_table(a: list[dict[str, str]], b: list[dict[str, str]]) -> None:
     """Same columns, rows and texts; numbers equal to round-off (BLAS summation order)."""
     assert len(a) == len(b) and a, (len(a), len(b))
-    assert list(a[0]) == list(b[0])
+    assert list(a[0]) == list(b[0]), (list(a[0]), list(b[0]))
     for ra, rb in zip(a, b, strict=True):
         for col in ra:
             x, y = ra[col], rb[col]

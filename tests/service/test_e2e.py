@@ -34,8 +34,8 @@ def free_port() -> int:
 class Server:
     """``frde serve`` in its own process group (so a SIGKILL takes its workers too)."""
 
-    def __init__(self, data: Path, workers: int = 1, **env):
-        self.data, self.workers = data, workers
+    def __init__(self, data: Path, workers: int = 1, args: tuple[str, ...] = (), **env):
+        self.data, self.workers, self.args = data, workers, args
         self.env = {**os.environ, "FRDE_LEASE_S": "2", "FRDE_POLL_S": "0.1", **env}
         self.proc = None
 
@@ -45,7 +45,7 @@ class Server:
         log = open(self.data / f"serve-{self.port}.log", "w")
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "service.cli", "serve", "--port", str(self.port),
-             "--data", str(self.data), "--workers", str(self.workers)],
+             "--data", str(self.data), "--workers", str(self.workers), *self.args],
             cwd=ROOT, env=self.env, stdout=log, stderr=subprocess.STDOUT,
             start_new_session=True,
         )  # fmt: skip

@@ -16,14 +16,15 @@ from tests.dask_support import (
     assert_same_table,
     kill_busy_worker,
     local_cluster,
+    local_table,
     read_table,
+    slow_study,
     solver_env,
 )
 
 pytest.importorskip("solver.run")
 
-from studies.spec import load_study  # noqa: E402
-from studies.sweep import run_study, solve_task  # noqa: E402
+from studies.sweep import solve_task  # noqa: E402
 
 pytestmark = pytest.mark.timeout(180)
 ROOT = Path(__file__).resolve().parents[2]
@@ -43,12 +44,8 @@ def study_file(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def local_table(study_file, tmp_path_factory):
-    out = tmp_path_factory.mktemp("local")
-    with solver_env():
-        report = run_study(load_study(study_file), out, workers=2, fields=False)
-    assert report.ok and report.solved == N_CASES
-    return read_table(out / "table.csv")
+def reference(study_file, tmp_path_factory):
+    return local_table(study_file, tmp_path_factory.mktemp("local"))
 
 
 def sweep(study_file: Path, out: Path, address: str) -> subprocess.CompletedProcess:
@@ -58,12 +55,12 @@ def sweep(study_file: Path, out: Path, address: str) -> subprocess.CompletedProc
         return subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=150)
 
 
-def test_frde_sweep_dask_gives_the_local_table(cluster, study_file, local_table, tmp_path):
+def test_frde_sweep_dask_gives_the_local_table(cluster, study_file, reference, tmp_path):
     cl, _ = cluster
     done = sweep(study_file, tmp_path / "out", cl.scheduler_address)
     assert done.returncode == 0, done.stderr
     assert f"{N_CASES} solved now, 0 already done" in done.stdout
-    assert_same_table(read_table(tmp_path / "out" / "table.csv"), local_table)
+    assert_same_table(read_table(tmp_path / "out" / "table.csv"), reference)
     cases = tmp_path / "out" / "cases"
     assert len(list(cases.glob("*.json"))) == N_CASES and len(list(cases.glob("*.h5"))) == N_CASES
     assert not list(cases.glob(".*"))  # no temporaries
@@ -93,8 +90,7 @@ def runs_of(client, key: str) -> int:
 def test_killing_a_dask_worker_mid_study_loses_no_case(cluster, tmp_path):
     cl, client = cluster
     slow = tmp_path / "slow.toml"  # the same cases, 16 increments: ~1-2 s each
-    slow.write_text(TINY.replace('name = "tiny-dask"', 'name = "slow"').replace(
-        "increments = 2", "increments = 16"))  # fmt: skip
+    slow.write_text(slow_study())
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "service.cli", "sweep", str(slow), "--dask",
            cl.scheduler_address, "--out", str(out), "--no-fields"]  # fmt: skip
