@@ -3,10 +3,14 @@
 # (docker/compose.yaml does this for you). Not built in this project's CI: no Docker engine there.
 FROM python:3.11-slim
 
+# MALLOC_TRIM_THRESHOLD_: Dask's nanny sets 64 KiB in its workers unless the environment says
+# otherwise, which makes the solver's many short-lived NumPy temporaries ~40% slower
+# (docs/performance.md); 128 MiB still returns memory to the OS.
 ENV PYTHONDONTWRITEBYTECODE=1 \
     PYTHONUNBUFFERED=1 \
     PIP_NO_CACHE_DIR=1 \
-    PIP_DISABLE_PIP_VERSION_CHECK=1
+    PIP_DISABLE_PIP_VERSION_CHECK=1 \
+    MALLOC_TRIM_THRESHOLD_=134217728
 
 # an unprivileged user owns the data dir; nothing runs as root
 RUN useradd --create-home --uid 10001 --shell /usr/sbin/nologin frde \

@@ -2,7 +2,8 @@
 
 The cluster has two worker processes of one thread each, on 127.0.0.1, without a dashboard;
 its workers run the real solver with SuperLU (``FRDE_LINEAR_SOLVER=scipy``: pypardiso's set-up
-dominates cases this small) and one BLAS thread each (two cores on the CI machine).
+dominates cases this small), one BLAS thread each (two cores on the CI machine), and the
+image's malloc trim threshold (Dask's own 64 KiB slows the solver, docs/performance.md).
 """
 
 from __future__ import annotations
@@ -39,7 +40,8 @@ label = "90 deg, blocked"
 "loading.tip" = "blocked"
 """
 N_CASES = 4
-ENV = {"FRDE_LINEAR_SOLVER": "scipy", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
+ENV = {"FRDE_LINEAR_SOLVER": "scipy", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
+       "MALLOC_TRIM_THRESHOLD_": str(128 * 1024 * 1024)}  # as docker/Dockerfile; fmt: skip
 
 
 @contextlib.contextmanager
