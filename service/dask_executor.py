@@ -64,6 +64,11 @@ def _released_check(interval: float = STOP_CHECK_S):
     return should_stop
 
 
+def _mounted(folder: str) -> bool:
+    """Does this worker see the service's work directory (a shared data dir)?"""
+    return os.path.isdir(folder)
+
+
 def dask_solve(
     target: str, case: dict[str, Any], fields_path: str | None, channel: str
 ) -> tuple[Event, dict[str, bytes] | None]:
@@ -82,7 +87,7 @@ def dask_solve(
 
     publish(None)  # announce this run: a second run id means the first worker was lost
     stop = _released_check()
-    if fields_path is None or os.path.isdir(os.path.dirname(fields_path)):
+    if fields_path is None or _mounted(os.path.dirname(fields_path)):
         return run_solve(target, case, fields_path, publish, stop), None
     with tempfile.TemporaryDirectory(prefix="frde-fields-") as tmp:
         local = os.path.join(tmp, os.path.basename(fields_path))

@@ -112,3 +112,29 @@ def test_killing_a_dask_worker_mid_study_loses_no_job(server, cluster):
     attempts = sorted(j["attempts"] for j in jobs)
     assert attempts[-1] == 2 and attempts[:-1] == [1] * (N_CASES - 1), attempts  # one retried
     assert "Dask worker lost" in server.log()
+
+
+def test_fields_travel_back_from_a_worker_without_the_data_dir(tmp_path, monkeypatch):
+    """A Dask worker that does not mount the data dir returns the fields with the result."""
+    import distributed
+
+    from service import dask_executor
+
+    monkeypatch.setattr(dask_executor, "_mounted", lambda folder: False)
+    work = tmp_path / "work" / "job.1"
+    work.mkdir(parents=True)
+    case = {"problem": "bilayer", "loading": {"voltage_V": 1000, "increments": 2}, "mesh": MESH}
+    with (
+        solver_env(),
+        distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                                 dashboard_address=None) as cluster,
+        distributed.Client(cluster, set_as_default=False) as client,
+    ):  # fmt: skip
+        task = dask_executor.DaskExecutor(client).start(case, str(work / "fields.h5"))
+        events = []
+        while not task.done():
+            events += task.events(0.1)
+        _, files = task.future.result()
+    assert sorted(files) == ["fields.h5", "fields.xdmf"]  # sent back, not written by the task
+    assert events[-1][0] == "result" and events[-1][1]["status"] == "completed"
+    assert sorted(p.name for p in work.iterdir()) == ["fields.h5", "fields.xdmf"]
