@@ -27,6 +27,7 @@ hash, whoever computed it. Dask holds no durable state; a lost future is a lost 
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import os
 import tempfile
@@ -87,13 +88,18 @@ def dask_solve(
 
     publish(None)  # announce this run: a second run id means the first worker was lost
     stop = _released_check()
-    if fields_path is None or _mounted(os.path.dirname(fields_path)):
-        return run_solve(target, case, fields_path, publish, stop), None
-    with tempfile.TemporaryDirectory(prefix="frde-fields-") as tmp:
-        local = os.path.join(tmp, os.path.basename(fields_path))
-        event = run_solve(target, case, local, publish, stop)
-        files = {p.name: p.read_bytes() for p in Path(tmp).iterdir() if ".tmp" not in p.name}
-    return event, files
+    try:
+        if fields_path is None or _mounted(os.path.dirname(fields_path)):
+            return run_solve(target, case, fields_path, publish, stop), None
+        with tempfile.TemporaryDirectory(prefix="frde-fields-") as tmp:
+            local = os.path.join(tmp, os.path.basename(fields_path))
+            event = run_solve(target, case, local, publish, stop)
+            files = {p.name: p.read_bytes() for p in Path(tmp).iterdir() if ".tmp" not in p.name}
+        return event, files
+    finally:
+        if stop():  # cancelled: nobody reads the channel, and a late publish may have revived it
+            with contextlib.suppress(Exception):
+                var.delete()
 
 
 class _DaskTask:
@@ -212,8 +218,8 @@ class DaskExecutor:
         return self._threads
 
     def has_capacity(self) -> bool:
-        with self._lock:
-            active = len(self._active)
+        with self._lock:  # futures still running (one its dispatcher lost track of, too)
+            active = sum(not t.future.done() for t in self._active)
         return active < self.threads()
 
     def start(self, case: dict[str, Any], fields_path: str | None) -> _DaskTask:
