@@ -132,7 +132,10 @@ class DaskDispatchers:
         from service.store import Store
         from service.worker import Worker
 
-        self.client = Client(self.address, set_as_default=False)
+        try:
+            self.client = Client(self.address, set_as_default=False)
+        except (OSError, TimeoutError) as exc:  # a clear one-line error, not a traceback
+            raise ValueError(f"cannot reach the Dask scheduler at {self.address}: {exc}") from None
         executor = DaskExecutor(self.client)
         store = Store(self.settings.db_path)
         for i in range(self.n):

@@ -127,7 +127,8 @@ def test_fields_travel_back_from_a_worker_without_the_data_dir(tmp_path, monkeyp
     with (
         solver_env(),
         distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
-                                 dashboard_address=None) as cluster,
+                                 dashboard_address=None,
+                                 worker_dashboard_address="127.0.0.1:0") as cluster,
         distributed.Client(cluster, set_as_default=False) as client,
     ):  # fmt: skip
         task = dask_executor.DaskExecutor(client).start(case, str(work / "fields.h5"))
@@ -138,3 +139,18 @@ def test_fields_travel_back_from_a_worker_without_the_data_dir(tmp_path, monkeyp
     assert sorted(files) == ["fields.h5", "fields.xdmf"]  # sent back, not written by the task
     assert events[-1][0] == "result" and events[-1][1]["status"] == "completed"
     assert sorted(p.name for p in work.iterdir()) == ["fields.h5", "fields.xdmf"]
+
+
+def test_serve_with_an_unreachable_scheduler_says_so(tmp_path, capsys):
+    import socket
+
+    import dask
+
+    from service.cli import main
+
+    with socket.socket() as s:  # a loopback port nobody listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    with dask.config.set({"distributed.comm.timeouts.connect": "1s"}):
+        code = main(["serve", "--dask", f"tcp://127.0.0.1:{port}", "--data", str(tmp_path)])
+    assert code == 2 and "cannot reach the Dask scheduler" in capsys.readouterr().err
