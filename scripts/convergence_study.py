@@ -75,9 +75,11 @@ def main() -> None:
     ap.add_argument("--layers-for", type=str, default="none,0,90", help="angles with 2x layers")
     ap.add_argument("--only", type=str, default="", help="comma list of mesh names to run")
     args = ap.parse_args()
-    angles = ANGLES if args.angles == "all" else [
-        None if a == "none" else float(a) for a in args.angles.split(",")
-    ]
+    angles = (
+        ANGLES
+        if args.angles == "all"
+        else [None if a == "none" else float(a) for a in args.angles.split(",")]
+    )
     layers_for = [None if a == "none" else float(a) for a in args.layers_for.split(",")]
     jobs = []
     for tip in args.tips.split(","):
@@ -101,8 +103,11 @@ def main() -> None:
             tmp.write_text(json.dumps(done, indent=1))
             tmp.replace(path)
             q = r["blocking_force_N"] if r["tip"] == "blocked" else r["tip_uz_mm"]
-            print(f"{r['tip']:8s} {str(r['angle']):5s} {r['mesh_name']:10s} {r['status']:11s}"
-                  f" q={q} dofs={r['dofs']} {r['wall_s']:.1f}s", flush=True)
+            print(
+                f"{r['tip']:8s} {str(r['angle']):5s} {r['mesh_name']:10s} {r['status']:11s}"
+                f" q={q} dofs={r['dofs']} {r['wall_s']:.1f}s",
+                flush=True,
+            )
 
 
 if __name__ == "__main__":

@@ -24,15 +24,23 @@ EI = E * H**4 / 12
 
 
 def cantilever(cell_type: str, nx: int, ncross: int, grading: float, quad: int | None = None):
-    mesh = layered_box(graded_coordinates(L, nx, grading), np.linspace(0, H, ncross + 1),
-                       [("b", np.linspace(0, H, ncross + 1))], cell_type)
+    mesh = layered_box(
+        graded_coordinates(L, nx, grading),
+        np.linspace(0, H, ncross + 1),
+        [("b", np.linspace(0, H, ncross + 1))],
+        cell_type,
+    )
     asm = Assembler(mesh, {"b": Region(mesh.regions["b"], MAT, np.zeros(3))}, quad_order=quad)
     clamp = mesh.nodes_where(lambda x, y, z: np.isclose(x, 0))
     tip = mesh.nodes_where(lambda x, y, z: np.isclose(x, L))
     P = 1e-4 * EI / L**2
     f = traction_nodal_forces(mesh, tip, [0, 0, P])[:, 2]
-    st = Stage("load", 1, [Dirichlet(clamp, c, constant(0.0)) for c in range(3)],
-               forces=[NodalForces(np.arange(mesh.n_nodes), 2, lambda lam: lam * f)])
+    st = Stage(
+        "load",
+        1,
+        [Dirichlet(clamp, c, constant(0.0)) for c in range(3)],
+        forces=[NodalForces(np.arange(mesh.n_nodes), 2, lambda lam: lam * f)],
+    )
     res = solve(asm, [st])
     uz = res.reports[-1].u[:, 2][tip].mean()
     return uz / (P * L**3 / (3 * EI)), asm.ndof
@@ -62,9 +70,17 @@ def main() -> None:
 
     print("\nBilayer (no fibres), tip u_z at 1 kV, mm")
     for order, mesh in [(2, (30, 2, 1)), (2, (60, 4, 2))]:
-        r = solve_case({"loading": {"voltage_V": 1000.0, "increments": 1},
-                        "mesh": {"elements_length": mesh[0], "elements_width": mesh[1],
-                                 "elements_per_layer": mesh[2], "order": order}})
+        r = solve_case(
+            {
+                "loading": {"voltage_V": 1000.0, "increments": 1},
+                "mesh": {
+                    "elements_length": mesh[0],
+                    "elements_width": mesh[1],
+                    "elements_per_layer": mesh[2],
+                    "order": order,
+                },
+            }
+        )
         print(f"hex20 {mesh}: {r['steps'][-1]['tip_uz_mm']:.5f} ({r['provenance']['dofs']} DOFs)")
 
 
