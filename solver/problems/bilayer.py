@@ -24,9 +24,10 @@ DEFAULT_MESH = MeshSpec(
     elements_length=60, elements_width=4, elements_per_layer=1, order=2, grading=1.0
 )
 """The default for a free tip; ``default_mesh`` refines it where the convergence study
-(docs/convergence.md) shows it must: across the width when the fibres run near the length
-(they make the strip curve across its width), along the length for a blocked tip (the
-blocking force converges slowly in the boundary layer at the blocked face)."""
+(docs/convergence.md) shows it must: across the width and through each layer when the fibres
+run near the length (they make the strip curve across its width and the small deflection is
+a balance of through-thickness gradients), along the length for a blocked tip (the blocking
+force converges slowly in the boundary layer at the blocked face)."""
 
 
 def default_mesh(case: BilayerCase) -> MeshSpec:
@@ -38,6 +39,7 @@ def default_mesh(case: BilayerCase) -> MeshSpec:
         update={
             "elements_length": 96 if blocked else 60,
             "elements_width": 8 if (stiff_along_length or blocked) else 4,
+            "elements_per_layer": 2 if stiff_along_length else 1,
         }
     )
 
