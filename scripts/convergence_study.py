@@ -74,6 +74,13 @@ def main() -> None:
     ap.add_argument("--tips", type=str, default="free,blocked")
     ap.add_argument("--layers-for", type=str, default="none,0,90", help="angles with 2x layers")
     ap.add_argument("--only", type=str, default="", help="comma list of mesh names to run")
+    ap.add_argument(
+        "--extra",
+        action="append",
+        default=[],
+        help="an explicit run TIP:ANGLE:LENGTH,WIDTH,PER_LAYER (ANGLE 'none' = no fibres), "
+        "stored with mesh name 'L x W x N'; repeatable; replaces the default grid",
+    )
     args = ap.parse_args()
     angles = (
         ANGLES
@@ -82,7 +89,19 @@ def main() -> None:
     )
     layers_for = [None if a == "none" else float(a) for a in args.layers_for.split(",")]
     jobs = []
-    for tip in args.tips.split(","):
+    for spec in args.extra:
+        tip, a, counts = spec.split(":")
+        nl, nw, npl = (int(v) for v in counts.split(","))
+        m = parse_case({"loading": {"tip": tip}}).model_copy()
+        mesh = default_mesh(m).model_dump() | {
+            "elements_length": nl,
+            "elements_width": nw,
+            "elements_per_layer": npl,
+        }
+        jobs.append(
+            (f"{nl} x {nw} x {npl}", None if a == "none" else float(a), tip, mesh, args.voltage)
+        )
+    for tip in args.tips.split(",") if not args.extra else []:
         for a in angles:
             case = parse_case({"active": {"fiber_angle_deg": a}, "loading": {"tip": tip}})
             grid = meshes(default_mesh(case).model_dump(), a in layers_for)

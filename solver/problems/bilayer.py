@@ -31,16 +31,24 @@ force converges slowly in the boundary layer at the blocked face)."""
 
 
 def default_mesh(case: BilayerCase) -> MeshSpec:
-    """The converged default mesh of a bilayer case (within 1 % at 4 kV, docs/convergence.md)."""
+    """The converged default mesh of a bilayer case (within 1 % at 4 kV, docs/convergence.md).
+
+    Free tip: 60 elements along the length; 8 across the width when the fibres lie within
+    37.5 deg of the length (else 4); 2 per layer within 22.5 deg (else 1). Blocked tip:
+    96 x 8 x 3 (the blocking force converges slowly at the blocked face, through the
+    thickness most of all).
+    """
     angle = case.active.fiber_angle_deg
-    stiff_along_length = angle is not None and angle < 22.5
-    blocked = case.loading.tip == "blocked"
+    if case.loading.tip == "blocked":
+        counts = (96, 8, 3)
+    else:
+        near_length = angle is not None and angle < 37.5
+        very_near = angle is not None and angle < 22.5
+        counts = (60, 8 if near_length else 4, 2 if very_near else 1)
     return DEFAULT_MESH.model_copy(
-        update={
-            "elements_length": 96 if blocked else 60,
-            "elements_width": 8 if (stiff_along_length or blocked) else 4,
-            "elements_per_layer": 2 if stiff_along_length else 1,
-        }
+        update=dict(
+            zip(("elements_length", "elements_width", "elements_per_layer"), counts, strict=True)
+        )
     )
 
 
