@@ -35,12 +35,12 @@ def default_mesh(case: BilayerCase) -> MeshSpec:
 
     Free tip: 60 elements along the length; 8 across the width when the fibres lie within
     37.5 deg of the length (else 4); 2 per layer within 22.5 deg (else 1). Blocked tip:
-    96 x 8 x 3 (the blocking force converges slowly at the blocked face, through the
-    thickness most of all).
+    128 x 8 x 3 (the blocking force converges slowly at the blocked face, along the length
+    and through the thickness).
     """
     angle = case.active.fiber_angle_deg
     if case.loading.tip == "blocked":
-        counts = (96, 8, 3)
+        counts = (128, 8, 3)
     else:
         near_length = angle is not None and angle < 37.5
         very_near = angle is not None and angle < 22.5
