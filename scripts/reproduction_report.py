@@ -57,10 +57,11 @@ def main() -> None:
         print(f"\n### {what}\n\n{text}\n")
         ref = at4.get("no fibres")
         if ref:
-            print("Relative to no fibres (cotton-silicone matrix, eps_r 3.24) at 4 kV:\n")
+            print("Magnitude relative to no fibres (cotton-silicone matrix) at 4 kV:\n")
             for name, v in at4.items():
                 if v is not None and name != "no fibres":
-                    print(f"- {name}: {v:.4g} ({100 * (v / ref - 1):+.1f} %)")
+                    side = "" if v * ref > 0 else ", the opposite direction"
+                    print(f"- {name}: {v:.4g} ({100 * (abs(v) / abs(ref) - 1):+.1f} %{side})")
     t = rows(base / "fig13" / "table.csv")
     if t:
         print("\n### VHB pure shear: vertical stretch vs voltage\n")

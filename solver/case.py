@@ -211,17 +211,22 @@ def parse_case(data: dict[str, Any] | BaseModel) -> BilayerCase | PureShearCase 
     return case
 
 
+def read_spec_file(path: Path, error: type[ValueError] = CaseError) -> dict[str, Any]:
+    """The table in a TOML file (JSON if it ends in .json); a syntax error raises ``error``
+    naming the file (``error`` takes a list of {"field", "message"} dicts)."""
+    text = path.read_text()
+    try:
+        return json.loads(text) if path.suffix == ".json" else tomllib.loads(text)
+    except (tomllib.TOMLDecodeError, json.JSONDecodeError) as exc:
+        raise error([{"field": "(file)", "message": f"{path.name}: {exc}"}]) from None
+
+
 def load_case(path: str | Path) -> BilayerCase | PureShearCase | TensileCase:
     """Read and validate a TOML (or .json) case file."""
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"case file not found: {path}")
-    text = path.read_text()
-    try:
-        data = json.loads(text) if path.suffix == ".json" else tomllib.loads(text)
-    except (tomllib.TOMLDecodeError, json.JSONDecodeError) as exc:
-        raise CaseError([{"field": "(file)", "message": f"{path.name}: {exc}"}]) from None
-    return parse_case(data)
+    return parse_case(read_spec_file(path))
 
 
 def case_hash(case: BaseModel, version: str = __version__) -> str:

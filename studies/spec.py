@@ -32,7 +32,6 @@ import copy
 import difflib
 import itertools
 import json
-import tomllib
 import types
 import typing
 from pathlib import Path
@@ -40,7 +39,7 @@ from typing import Any, Literal, NamedTuple
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from solver.case import CaseError, parse_case
+from solver.case import CaseError, parse_case, read_spec_file
 
 SHIPPED_DIR = Path(__file__).resolve().parent
 
@@ -242,13 +241,7 @@ def shipped_names() -> list[str]:
 
 def load_study(path: str | Path) -> Study:
     """Read and validate a study file (TOML, or JSON if it ends in .json)."""
-    path = find_study(path)
-    text = path.read_text()
-    try:
-        data = json.loads(text) if path.suffix == ".json" else tomllib.loads(text)
-    except (tomllib.TOMLDecodeError, json.JSONDecodeError) as exc:
-        raise StudyError([{"field": "(file)", "message": f"{path.name}: {exc}"}]) from None
-    return parse_study(data)
+    return parse_study(read_spec_file(find_study(path), StudyError))
 
 
 # --- expansion ------------------------------------------------------------------------------
