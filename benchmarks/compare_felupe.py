@@ -46,26 +46,43 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--peer-python", required=True, type=Path)
     ap.add_argument("--peer-script", required=True, type=Path)
-    ap.add_argument("--peer-args", default="--elements hex20 --nx 50 --ny 2 --nz-per-layer 1 "
-                    "--increments 32 --solver scipy")
+    ap.add_argument(
+        "--peer-args",
+        default="--elements hex20 --nx 50 --ny 2 --nz-per-layer 1 --increments 32 --solver scipy",
+    )
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         case = Path(tmp) / "b3a.toml"
         case.write_text(CASE)
         out = Path(tmp) / "frde.json"
-        t_frde, _ = timed([sys.executable, "-m", "service.cli", "solve", str(case), "--json",
-                           str(out), "--quiet"], env={**os.environ})
+        t_frde, _ = timed(
+            [
+                sys.executable,
+                "-m",
+                "service.cli",
+                "solve",
+                str(case),
+                "--json",
+                str(out),
+                "--quiet",
+            ],
+            env={**os.environ},
+        )
         r = json.loads(out.read_text())
-        t_peer, peer_out = timed([str(args.peer_python), str(args.peer_script),
-                                  *args.peer_args.split()])
+        t_peer, peer_out = timed(
+            [str(args.peer_python), str(args.peer_script), *args.peer_args.split()]
+        )
         p = json.loads(peer_out.strip().splitlines()[-1])
     uz_frde = r["steps"][-1]["tip_uz_mm"]
     uz_peer = p["uz_tip_mm"]["4000"]
     print(f"{'code':8} {'process s':>10} {'DOFs':>7} {'Newton its':>10} {'u_z(4 kV) mm':>13}")
-    print(f"{'frde':8} {t_frde:10.1f} {r['provenance']['dofs']:>7} "
-          f"{r['provenance']['newton_iterations']:>10} {uz_frde:13.4f}")
-    print(f"{'FElupe':8} {t_peer:10.1f} {p['dofs']:>7} {p['newton_iterations']:>10}"
-          f" {uz_peer:13.4f}")
+    print(
+        f"{'frde':8} {t_frde:10.1f} {r['provenance']['dofs']:>7} "
+        f"{r['provenance']['newton_iterations']:>10} {uz_frde:13.4f}"
+    )
+    print(
+        f"{'FElupe':8} {t_peer:10.1f} {p['dofs']:>7} {p['newton_iterations']:>10} {uz_peer:13.4f}"
+    )
     print(f"speed-up (FElupe / frde): {t_peer / t_frde:.2f}x")
 
 

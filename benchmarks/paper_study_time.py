@@ -17,16 +17,30 @@ import time
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--studies", default="paper-fig16-tip-deflection.toml,"
-                    "paper-fig18-blocking-force.toml")
+    ap.add_argument(
+        "--studies", default="paper-fig16-tip-deflection.toml,paper-fig18-blocking-force.toml"
+    )
     args = ap.parse_args()
     total = 0.0
     with tempfile.TemporaryDirectory() as tmp:
         for study in args.studies.split(","):
             t0 = time.perf_counter()
-            subprocess.run([sys.executable, "-m", "service.cli", "sweep", study, "--workers",
-                            str(args.workers), "--out", f"{tmp}/{study}", "--no-fields",
-                            "--quiet"], check=True)
+            subprocess.run(
+                [
+                    sys.executable,
+                    "-m",
+                    "service.cli",
+                    "sweep",
+                    study,
+                    "--workers",
+                    str(args.workers),
+                    "--out",
+                    f"{tmp}/{study}",
+                    "--no-fields",
+                    "--quiet",
+                ],
+                check=True,
+            )
             dt = time.perf_counter() - t0
             total += dt
             print(f"{study}: {dt:.1f} s", flush=True)

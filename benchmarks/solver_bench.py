@@ -28,25 +28,51 @@ def run_one(nx: int, ny: int, nz: int, solver: str) -> dict:
     from solver.material import preset
 
     L, W, T = 100.0, 10.0, 0.5
-    mesh = layered_box(graded_coordinates(L, nx, 1.0), np.linspace(0, W, ny + 1),
-                       [("block", np.linspace(0, T, nz + 1))], "hexahedron20")
-    asm = Assembler(mesh, {"block": Region(mesh.regions["block"], preset("cotton-silicone"),
-                                           np.zeros(3))})
+    mesh = layered_box(
+        graded_coordinates(L, nx, 1.0),
+        np.linspace(0, W, ny + 1),
+        [("block", np.linspace(0, T, nz + 1))],
+        "hexahedron20",
+    )
+    asm = Assembler(
+        mesh, {"block": Region(mesh.regions["block"], preset("cotton-silicone"), np.zeros(3))}
+    )
     clamp = mesh.nodes_where(lambda x, y, z: np.isclose(x, 0))
     tip = mesh.nodes_where(lambda x, y, z: np.isclose(x, L))
-    stage = Stage("pull", 5, [Dirichlet(clamp, c, constant(0.0)) for c in range(3)]
-                  + [Dirichlet(tip, 2, ramp(0.0, 20.0))])
+    stage = Stage(
+        "pull",
+        5,
+        [Dirichlet(clamp, c, constant(0.0)) for c in range(3)]
+        + [Dirichlet(tip, 2, ramp(0.0, 20.0))],
+    )
     t0 = time.perf_counter()
     res = solve(asm, [stage], NewtonOptions(linear_solver=solver))
     wall = time.perf_counter() - t0
     its = sum(1 for h in res.history if h["iteration"] > 0)
+    # where one tangent assembly goes: the material law (PK2 + tangent at every quadrature
+    # point) against the whole assembly, at the final state
+    u = res.reports[-1].u
+    t1 = time.perf_counter()
+    asm.assemble(u, 0.0)
+    t_asm = time.perf_counter() - t1
+    reg = asm.regions["block"]
+    t1 = time.perf_counter()
+    for s in range(0, len(reg.elements), 256):
+        els = reg.elements[s : s + 256]
+        reg.material.pk2_and_tangent(asm.deformation_gradient(u, els), np.zeros(3))
+    t_mat = time.perf_counter() - t1
     rz = float(res.reports[-1].internal_force.reshape(-1, 3)[tip, 2].sum())
     return {
-        "mesh": f"{nx}x{ny}x{nz}", "dofs": asm.ndof, "status": res.status, "wall_s": wall,
+        "mesh": f"{nx}x{ny}x{nz}",
+        "dofs": asm.ndof,
+        "status": res.status,
+        "wall_s": wall,
         "newton_iterations": its,
         "assembly_s_per_it": res.timings["assembly_s"] / max(its, 1),
         "linear_s_per_it": res.timings["linear_solve_s"] / max(its, 1),
-        "tip_reaction_z_N": rz, "linear_solver": res.linear_solver,
+        "tip_reaction_z_N": rz,
+        "linear_solver": res.linear_solver,
+        "material_share_of_assembly": t_mat / t_asm,
         "peak_rss_MiB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
     }
 
@@ -61,17 +87,27 @@ def main() -> None:
         nx, ny, nz = (int(v) for v in args.child.split("x"))
         print(json.dumps(run_one(nx, ny, nz, args.solver)))
         return
-    print(f"{'mesh':>10} {'DOFs':>7} {'wall s':>8} {'its':>4} {'asm s/it':>9} {'lin s/it':>9}"
-          f" {'asm %':>6} {'MiB':>6} {'tip R_z N':>11} solver")
+    print(
+        f"{'mesh':>10} {'DOFs':>7} {'wall s':>8} {'its':>4} {'asm s/it':>9} {'lin s/it':>9}"
+        f" {'asm %':>6} {'mat %':>6} {'MiB':>6} {'tip R_z N':>11} solver"
+    )
     for m in args.meshes.split(","):
-        out = subprocess.run([sys.executable, __file__, "--child", m, "--solver", args.solver],
-                             capture_output=True, text=True, check=True)
+        out = subprocess.run(
+            [sys.executable, __file__, "--child", m, "--solver", args.solver],
+            capture_output=True,
+            text=True,
+            check=True,
+        )
         r = json.loads(out.stdout.strip().splitlines()[-1])
         it = r["assembly_s_per_it"] + r["linear_s_per_it"]
-        print(f"{r['mesh']:>10} {r['dofs']:>7} {r['wall_s']:8.2f} {r['newton_iterations']:>4}"
-              f" {r['assembly_s_per_it']:9.3f} {r['linear_s_per_it']:9.3f}"
-              f" {100 * r['assembly_s_per_it'] / it:6.1f} {r['peak_rss_MiB']:6.0f}"
-              f" {r['tip_reaction_z_N']:11.5g} {r['linear_solver']}", flush=True)
+        print(
+            f"{r['mesh']:>10} {r['dofs']:>7} {r['wall_s']:8.2f} {r['newton_iterations']:>4}"
+            f" {r['assembly_s_per_it']:9.3f} {r['linear_s_per_it']:9.3f}"
+            f" {100 * r['assembly_s_per_it'] / it:6.1f}"
+            f" {100 * r['material_share_of_assembly']:6.1f} {r['peak_rss_MiB']:6.0f}"
+            f" {r['tip_reaction_z_N']:11.5g} {r['linear_solver']}",
+            flush=True,
+        )
 
 
 if __name__ == "__main__":
