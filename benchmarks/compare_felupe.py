@@ -36,9 +36,14 @@ tip = "free"
 """
 
 
+REPO = Path(__file__).resolve().parents[1]
+
+
 def timed(cmd: list[str], env=None) -> tuple[float, str]:
     t0 = time.perf_counter()
-    out = subprocess.run(cmd, capture_output=True, text=True, env=env, check=True)
+    out = subprocess.run(cmd, capture_output=True, text=True, env=env)
+    if out.returncode:
+        raise SystemExit(f"{' '.join(cmd)} failed:\n{out.stderr}")
     return time.perf_counter() - t0, out.stdout
 
 
@@ -66,7 +71,10 @@ def main() -> None:
                 str(out),
                 "--quiet",
             ],
-            env={**os.environ},
+            env={
+                **os.environ,
+                "PYTHONPATH": f"{REPO}{os.pathsep}{os.environ.get('PYTHONPATH', '')}",
+            },
         )
         r = json.loads(out.read_text())
         t_peer, peer_out = timed(

@@ -8,10 +8,14 @@ output directory (nothing reused).
 from __future__ import annotations
 
 import argparse
+import os
 import subprocess
 import sys
 import tempfile
 import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
 
 
 def main() -> None:
@@ -40,6 +44,7 @@ def main() -> None:
                     "--quiet",
                 ],
                 check=True,
+                env={**os.environ, "PYTHONPATH": str(REPO)},
             )
             dt = time.perf_counter() - t0
             total += dt

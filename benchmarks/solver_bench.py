@@ -12,10 +12,14 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import resource
 import subprocess
 import sys
 import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
 
 
 def run_one(nx: int, ny: int, nz: int, solver: str) -> dict:
@@ -97,6 +101,7 @@ def main() -> None:
             capture_output=True,
             text=True,
             check=True,
+            env={**os.environ, "PYTHONPATH": str(REPO)},
         )
         r = json.loads(out.stdout.strip().splitlines()[-1])
         it = r["assembly_s_per_it"] + r["linear_s_per_it"]

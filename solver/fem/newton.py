@@ -90,7 +90,14 @@ def extrapolate(points: list[tuple[float, np.ndarray]], lam: float) -> np.ndarra
     return out
 
 
-def solve(
+def solve(*args, **kwargs) -> SolveResult:
+    """Run the stages in order (see ``_solve``). Trial states far from equilibrium may
+    overflow; the iteration detects non-finite residuals itself, so no warnings are raised."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        return _solve(*args, **kwargs)
+
+
+def _solve(
     assembler: Assembler,
     stages: list[Stage | Callable[[list[Report]], Stage]],
     options: NewtonOptions | None = None,
