@@ -31,20 +31,25 @@ force converges slowly in the boundary layer at the blocked face)."""
 
 
 def default_mesh(case: BilayerCase) -> MeshSpec:
-    """The converged default mesh of a bilayer case (within 1 % at 4 kV, docs/convergence.md).
+    """The converged default mesh of a bilayer case (docs/convergence.md).
 
-    Free tip: 60 elements along the length; 8 across the width when the fibres lie within
-    37.5 deg of the length (else 4); 2 per layer within 22.5 deg (else 1). Blocked tip:
-    128 x 8 x 3 (the blocking force converges slowly at the blocked face, along the length
-    and through the thickness).
+    Free tip, by the fibre angle from the length: 60 x 8 x 2 below 7.5 deg, 60 x 16 x 3 from
+    7.5 to 22.5 deg (the strip curves across its width and the small deflection is a balance
+    of through-thickness gradients), 60 x 8 x 1 from 22.5 to 37.5 deg, else (and without
+    fibres) 60 x 4 x 1. Blocked tip: 128 x 8 x 3 (the blocking force converges slowly at the
+    blocked face, along the length and through the thickness).
     """
     angle = case.active.fiber_angle_deg
     if case.loading.tip == "blocked":
         counts = (128, 8, 3)
+    elif angle is None or angle >= 37.5:
+        counts = (60, 4, 1)
+    elif angle >= 22.5:
+        counts = (60, 8, 1)
+    elif angle >= 7.5:
+        counts = (60, 16, 3)
     else:
-        near_length = angle is not None and angle < 37.5
-        very_near = angle is not None and angle < 22.5
-        counts = (60, 8 if near_length else 4, 2 if very_near else 1)
+        counts = (60, 8, 2)
     return DEFAULT_MESH.model_copy(
         update=dict(
             zip(("elements_length", "elements_width", "elements_per_layer"), counts, strict=True)
