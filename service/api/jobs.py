@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -76,14 +78,26 @@ def idempotency_conflict(exc: IdempotencyConflict) -> Problem:
     )
 
 
-def _submit(store: Store, settings: Settings, data: Any, key: str | None) -> tuple[Job, bool]:
+@contextmanager
+def submission_problems(settings: Settings) -> Iterator[None]:
+    """Map what queueing can refuse (full queue, reused key, no solver) to problem+json,
+    for jobs and studies alike."""
     try:
-        prepared = prepare(data, settings.limits)
-    except CaseError as exc:
-        raise case_problem(exc) from None
+        yield
+    except QueueFull as exc:
+        raise queue_full(exc, settings) from None
+    except IdempotencyConflict as exc:
+        raise idempotency_conflict(exc) from None
     except SolverUnavailable as exc:
         raise Problem(503, str(exc)) from None
-    try:
+
+
+def _submit(store: Store, settings: Settings, data: Any, key: str | None) -> tuple[Job, bool]:
+    with submission_problems(settings):
+        try:
+            prepared = prepare(data, settings.limits)
+        except CaseError as exc:
+            raise case_problem(exc) from None
         return store.submit(
             prepared.case,
             prepared.hash,
@@ -91,10 +105,6 @@ def _submit(store: Store, settings: Settings, data: Any, key: str | None) -> tup
             idempotency_key=key,
             max_queue=settings.limits.max_queue,
         )
-    except QueueFull as exc:
-        raise queue_full(exc, settings) from None
-    except IdempotencyConflict as exc:
-        raise idempotency_conflict(exc) from None
 
 
 def get_job_or_404(store: Store, job_id: str) -> Job:
@@ -142,9 +152,7 @@ async def create_job(
     headers = {"Location": f"/v1/jobs/{job.id}"}
     if not created:
         headers["Idempotent-Replayed"] = "true"
-    return JSONResponse(
-        JobPublic.of(job).model_dump(mode="json"), status_code=202, headers=headers
-    )
+    return JSONResponse(JobPublic.of(job).model_dump(mode="json"), status_code=202, headers=headers)
 
 
 @router.get("", response_model=JobList, responses=responses(422), summary="List jobs")

@@ -18,15 +18,14 @@ from service.api.deps import SettingsDep, StoreDep
 from service.api.jobs import (
     IdempotencyKey,
     case_problem,
-    idempotency_conflict,
     json_body,
-    queue_full,
+    submission_problems,
 )
 from service.api.problems import Problem, responses
 from service.api.schemas import StudyPublic, timestamp
 from service.cases import prepare
 from service.settings import Settings
-from service.store import TERMINAL, IdempotencyConflict, QueueFull, Status, Store, Study
+from service.store import TERMINAL, Status, Store, Study
 from solver.case import CaseError
 
 router = APIRouter(prefix="/studies", tags=["studies"])
@@ -79,15 +78,15 @@ def _submit(store: Store, settings: Settings, data: Any, key: str | None):
             errors=[{"field": "sweep", "message": f"{len(expanded)} cases > {limit}"}],
         )
     prepared, labels = [], []
-    for i, ex in enumerate(expanded):
-        try:
-            p = prepare(ex.case, settings.limits)
-        except CaseError as exc:
-            raise case_problem(exc, prefix=f"cases[{i}].") from None
-        prepared.append((p.case, p.hash))
-        labels.append({"label": ex.label, "params": ex.params})
-    record = {"study": study.model_dump(mode="json"), "cases": labels}  # cases: in job order
-    try:
+    with submission_problems(settings):
+        for i, ex in enumerate(expanded):
+            try:
+                p = prepare(ex.case, settings.limits)
+            except CaseError as exc:
+                raise case_problem(exc, prefix=f"cases[{i}].") from None
+            prepared.append((p.case, p.hash))
+            labels.append({"label": ex.label, "params": ex.params})
+        record = {"study": study.model_dump(mode="json"), "cases": labels}  # in job order
         return store.create_study(
             study.name,
             record,
@@ -96,10 +95,6 @@ def _submit(store: Store, settings: Settings, data: Any, key: str | None):
             idempotency_key=key,
             max_queue=settings.limits.max_queue,
         )
-    except QueueFull as exc:
-        raise queue_full(exc, settings) from None
-    except IdempotencyConflict as exc:
-        raise idempotency_conflict(exc) from None
 
 
 def _public(store: Store, study: Study) -> StudyPublic:
