@@ -110,8 +110,12 @@ def test_killing_a_dask_worker_mid_study_loses_no_job(server, cluster):
     jobs = wait_study(server, study_id)
     assert [j["status"] for j in jobs] == ["succeeded"] * N_CASES, jobs
     attempts = sorted(j["attempts"] for j in jobs)
-    assert attempts[-1] == 2 and attempts[:-1] == [1] * (N_CASES - 1), attempts  # one retried
-    assert "Dask worker lost" in server.log()
+    # at most the one job on the killed worker ran twice; it is counted as a lost attempt when
+    # its task had already announced itself to the dispatcher, otherwise Dask re-ran it before
+    # the service saw it start (a race of about a second, decided by the kill's timing)
+    assert attempts[:-1] == [1] * (N_CASES - 1) and attempts[-1] in (1, 2), attempts
+    if attempts[-1] == 2:
+        assert "Dask worker lost" in server.log()
 
 
 def test_fields_travel_back_from_a_worker_without_the_data_dir(tmp_path, monkeypatch):
