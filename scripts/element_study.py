@@ -1,7 +1,9 @@
 """Evidence for the element choice: a slender clamped cantilever (L/h = 50, square section,
 K = 100 mu) under a small tip load, tip deflection over Euler-Bernoulli's P L^3 / (3 E I), for
-several element types, integration orders and gradings; then the bilayer tip deflection at
-1 kV for hex8 against hex20.
+several element types, integration orders and gradings; the softest modes of a clamped strip
+under the reduced (2x2x2) and full (3x3x3) rules (a spurious zero-energy mode shows as an
+eigenvalue near zero); then the bilayer B3a at 4 kV on its default mesh with both rules
+(answer, Newton iterations, time).
 
     python scripts/element_study.py > docs/element_study.txt
 """
@@ -53,6 +55,8 @@ def main() -> None:
         ("hexahedron", None, 25, 2, 1.0),
         ("hexahedron", None, 100, 4, 1.0),
         ("hexahedron20", 2, 25, 2, 1.0),
+        ("hexahedron20", 2, 50, 2, 1.0),
+        ("hexahedron20", 2, 25, 2, 0.0),
         ("hexahedron20", None, 25, 2, 0.0),
         ("hexahedron20", None, 50, 2, 0.0),
         ("hexahedron20", None, 200, 2, 0.0),
@@ -66,22 +70,57 @@ def main() -> None:
         qn = str(q or {"hexahedron": 2}.get(ct, 3))
         print(f"{ct:14s} {qn:>4s} {f'{nx}x{nc}x{nc}':>10s} {g:8.1f} {dofs:7d} {ratio:8.4f}")
 
+    print("\nSoftest eigenvalues (N/mm) of a clamped strip 20 x 2 x 0.5 mm, 8 x 1 elements in plan")
+    print(f"{'element':14s} {'through':>7s} {'lowest, 2x2x2':>14s} {'lowest, 3x3x3':>14s}")
+    for ct in ("hexahedron20", "hexahedron27"):
+        for n_thick in (1, 2):
+            lo = [softest_mode(ct, n_thick, q) for q in (2, 3)]
+            print(f"{ct:14s} {n_thick:7d} {lo[0]:14.3e} {lo[1]:14.3e}")
+
     from solver.run import solve_case
 
-    print("\nBilayer (no fibres), tip u_z at 1 kV, mm")
-    for order, mesh in [(2, (30, 2, 1)), (2, (60, 4, 2))]:
+    print("\nBilayer B3a (no fibres, eps_r 3.23), 4 kV in 4 reports, default mesh 60 x 4 x 1")
+    for rule in ("full", "reduced"):
         r = solve_case(
             {
-                "loading": {"voltage_V": 1000.0, "increments": 1},
+                "active": {"eps_r": 3.23},
+                "loading": {"voltage_V": 4000.0, "increments": 4},
                 "mesh": {
-                    "elements_length": mesh[0],
-                    "elements_width": mesh[1],
-                    "elements_per_layer": mesh[2],
-                    "order": order,
+                    "elements_length": 60,
+                    "elements_width": 4,
+                    "elements_per_layer": 1,
+                    "integration": rule,
                 },
             }
         )
-        print(f"hex20 {mesh}: {r['steps'][-1]['tip_uz_mm']:.5f} ({r['provenance']['dofs']} DOFs)")
+        p = r["provenance"]
+        print(
+            f"hex20 {rule:8s}: u_z = {r['steps'][-1]['tip_uz_mm']:.4f} mm, {p['dofs']} DOFs, "
+            f"{p['newton_iterations']} Newton iterations, solve {p['wall_s']:.1f} s "
+            f"(assembly {p['timings_s']['assembly_s']:.1f} s)"
+        )
+
+
+def softest_mode(cell_type: str, n_thick: int, quad: int) -> float:
+    """Lowest eigenvalue of the stiffness at rest of a clamped silicone strip."""
+    from solver.fem.assembly import SparsePattern
+    from solver.fem.constraints import DofMap
+    from solver.material import preset
+
+    mesh = layered_box(
+        graded_coordinates(20.0, 8, 1.0),
+        np.linspace(0, 2.0, 2),
+        [("b", np.linspace(0, 0.5, n_thick + 1))],
+        cell_type,
+    )
+    asm = Assembler(
+        mesh, {"b": Region(mesh.regions["b"], preset("silicone"), np.zeros(3))}, quad_order=quad
+    )
+    clamp = mesh.nodes_where(lambda x, y, z: np.isclose(x, 0))
+    dm = DofMap.build(asm.ndof, [Dirichlet(clamp, c, constant(0.0)) for c in range(3)], [])
+    _, _, Ke = asm.assemble(np.zeros((mesh.n_nodes, 3)), 0.0)
+    K = SparsePattern(asm.edof, dm.red, dm.n_red).matrix(Ke).toarray()
+    return float(np.linalg.eigvalsh(K)[0])
 
 
 if __name__ == "__main__":

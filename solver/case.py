@@ -13,7 +13,7 @@ import tomllib
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError, model_validator
 
 from solver import __version__
 
@@ -85,6 +85,29 @@ class MeshSpec(_Spec):
     grading_width: float = Field(
         0.0, ge=0.0, le=1.0, description="0 uniform .. 1 cosine across the width (bilayer)"
     )
+    grading_thickness: float = Field(
+        0.0, ge=0.0, le=1.0, description="0 uniform .. 1 cosine through each layer (bilayer)"
+    )
+    integration: Literal["reduced", "full"] | None = Field(
+        None,
+        description="Gauss rule: 'reduced' 2x2x2 (hex20 only), 'full' 3x3x3; absent: the "
+        "problem's default (reduced for a hex20 bilayer, else full)",
+    )
+
+    @model_validator(mode="after")
+    def _integration_fits_order(self) -> MeshSpec:
+        if self.order == 27 and self.integration == "reduced":
+            raise ValueError(
+                "integration 'reduced' is only for order 2 (hex20): 2x2x2 points leave hex27 "
+                "with spurious zero-energy modes; use 'full'"
+            )
+        return self
+
+    def quadrature_order(self, default: str = "full") -> int:
+        """Gauss points per direction: 2 for reduced hex20, else 3. ``default`` is the
+        problem's rule for hex20 when ``integration`` is absent."""
+        rule = self.integration or (default if self.order == 2 else "full")
+        return 2 if rule == "reduced" else 3
 
 
 class SolverSpec(_Spec):
@@ -137,7 +160,22 @@ class PureShearLoading(_Spec):
     increments: int = Field(5, ge=1, le=1000)
 
 
-class PureShearCase(_Spec):
+class _SingleLayerCase(_Spec):
+    """A one-layer strip modelled as a quarter (half the elements through the thickness)."""
+
+    @model_validator(mode="after")
+    def _reduced_needs_elements_through_thickness(self):
+        m = self.mesh
+        if m is not None and m.integration == "reduced" and m.elements_per_layer < 4:
+            raise ValueError(
+                "mesh.integration 'reduced' needs mesh.elements_per_layer >= 4 here (the "
+                "quarter model keeps half of them, and one hex20 through the thickness with "
+                "2x2x2 points has zero-energy modes); use more elements or 'full'"
+            )
+        return self
+
+
+class PureShearCase(_SingleLayerCase):
     """VHB strip between two rigid clamps: pre-stretch, dead load, then voltage (paper Sec. 4.2)."""
 
     problem: Literal["pure_shear"] = "pure_shear"
@@ -160,7 +198,7 @@ class TensileLoading(_Spec):
     increments: int = Field(6, ge=1, le=1000)
 
 
-class TensileCase(_Spec):
+class TensileCase(_SingleLayerCase):
     """Clamped strip of fibre-reinforced silicone pulled along X (paper Sec. 4.1)."""
 
     problem: Literal["tensile"] = "tensile"

@@ -37,6 +37,10 @@ def resolve_case(case: Any):
     case = parse_case(case)
     if case.mesh is None:
         case = case.model_copy(update={"mesh": PROBLEMS[case.problem].default_mesh(case)})
+    if case.mesh.integration is None:
+        default = PROBLEMS[case.problem].DEFAULT_INTEGRATION
+        rule = "reduced" if case.mesh.quadrature_order(default) == 2 else "full"
+        case = case.model_copy(update={"mesh": case.mesh.model_copy(update={"integration": rule})})
     return case
 
 
@@ -56,7 +60,7 @@ def solve_case(
     t0 = time.perf_counter()
     case = resolve_case(case)
     setup = PROBLEMS[case.problem].build(case)
-    assembler = Assembler(setup.mesh, setup.regions)
+    assembler = Assembler(setup.mesh, setup.regions, quad_order=setup.quad_order)
     total_reports = sum(
         s.n_reports if hasattr(s, "n_reports") else getattr(s, "expected_reports", 1)
         for s in setup.stages
@@ -81,16 +85,18 @@ def solve_case(
 
     status, message = "completed", ""
     timings: dict = {}
+    work: dict = {}  # tangent/residual assemblies and factorizations
     history: list[dict] = []
     lin = ""
     try:
         res = solve(assembler, setup.stages, setup.options, on_report, should_stop)
-        status, message, history, lin, timings = (
+        status, message, history, lin, timings, work = (
             res.status,
             res.message,
             res.history,
             res.linear_solver,
             res.timings,
+            res.counts,
         )
     except Cancelled:
         raise
@@ -109,12 +115,14 @@ def solve_case(
             "cell_type": setup.mesh.cell_type,
             "nodes": setup.mesh.n_nodes,
             "elements": setup.mesh.n_elements,
+            "gauss_points_per_element": int(assembler.dV.shape[1]),
         },
         "dofs": assembler.ndof,
         "wall_s": round(wall, 3),
         "newton_iterations": len([h for h in history if h["iteration"] > 0]),
         "linear_solver": lin,
         "timings_s": {k: round(v, 3) for k, v in timings.items()},
+        "work": work,
         **{k: v for k, v in setup.provenance.items() if k != "mesh"},
     }
     result = {

@@ -174,7 +174,18 @@ class SparsePattern:
         self.indptr = np.searchsorted(row_of, np.arange(n_red + 1)).astype(np.int32)
         self.n = n_red
         self.nnz = len(uniq)
+        # the upper triangle (col >= row) of the same CSR, for symmetric solvers
+        self.upper = self.indices >= row_of
+        self.upper_indices = self.indices[self.upper]
+        self.upper_indptr = np.searchsorted(row_of[self.upper], np.arange(n_red + 1)).astype(
+            np.int32
+        )
 
-    def matrix(self, Ke: np.ndarray) -> sp.csr_matrix:
+    def matrix(self, Ke: np.ndarray, upper: bool = False) -> sp.csr_matrix:
+        """The assembled (n, n) CSR matrix, or only its upper triangle (``upper``)."""
         data = np.bincount(self.inverse, Ke.reshape(-1)[self.valid], minlength=self.nnz)
+        if upper:
+            return sp.csr_matrix(
+                (data[self.upper], self.upper_indices, self.upper_indptr), shape=(self.n, self.n)
+            )
         return sp.csr_matrix((data, self.indices, self.indptr), shape=(self.n, self.n))

@@ -1,7 +1,8 @@
 """Sparse direct solvers: SciPy's SuperLU by default, pypardiso (MKL) when installed.
 
 A solver is a factory ``factor(A) -> solve(b)`` so that one factorization can serve several
-right-hand sides (the chord correction in ``newton``).
+right-hand sides (the chord correction in ``newton``). A factory whose ``takes_upper_triangle``
+is True (PARDISO) is given only the upper triangle of the symmetric matrix.
 """
 
 from __future__ import annotations
@@ -25,12 +26,15 @@ def _scipy_factor() -> Factor:
 
 
 class _PardisoSymmetric:
-    """MKL PARDISO on the upper triangle (real symmetric indefinite, mtype -2).
+    """MKL PARDISO on the upper triangle (real symmetric indefinite, mtype -2); it is given
+    only that triangle (``takes_upper_triangle``).
 
     The symbolic analysis (phase 11) runs once per sparsity pattern; each new matrix of the
     same pattern only gets a numerical factorization (phase 22), each right-hand side a
     solve (phase 33).
     """
+
+    takes_upper_triangle = True
 
     def __init__(self):
         import pypardiso
@@ -38,8 +42,7 @@ class _PardisoSymmetric:
         self.solver = pypardiso.PyPardisoSolver(mtype=-2)
         self.pattern: tuple[np.ndarray, np.ndarray] | None = None
 
-    def __call__(self, A: sp.csr_matrix):
-        U = sp.triu(A, format="csr")
+    def __call__(self, U: sp.csr_matrix):
         U.sort_indices()
         s = self.solver
         s._check_A(U)

@@ -50,7 +50,8 @@ class NewtonOptions:
     cut: float = 0.25
     easy_iterations: int = 5
     line_search_steps: int = 4
-    chord: bool = True  # one chord correction per Newton step
+    max_chord_steps: int = 3  # steps with an older factorization before a fresh tangent
+    chord_contraction: float = 0.5  # a chord step must cut ||r|| by this factor to be kept
     linear_solver: str | None = None
 
 
@@ -75,7 +76,8 @@ class SolveResult:
     reports: list[Report]
     history: list[dict]
     linear_solver: str
-    timings: dict
+    timings: dict  # seconds in assembly, linear solves, sparsity patterns
+    counts: dict = field(default_factory=dict)  # tangent/residual assemblies, factorizations
 
 
 def extrapolate(points: list[tuple[float, np.ndarray]], lam: float) -> np.ndarray:
@@ -107,6 +109,7 @@ def _solve(
     """Run the stages in order. A stage may be given as a function of the reports so far."""
     opt = options or NewtonOptions()
     lin_name, lin_factor = make_linear_solver(opt.linear_solver)
+    upper = bool(getattr(lin_factor, "takes_upper_triangle", False))
     ndof = assembler.ndof
     pts = assembler.mesh.points
     length = float(np.linalg.norm(pts.max(axis=0) - pts.min(axis=0)))  # mm, for increments
@@ -114,10 +117,12 @@ def _solve(
     reports: list[Report] = []
     history: list[dict] = []
     timings = {"assembly_s": 0.0, "linear_solve_s": 0.0, "pattern_s": 0.0}
+    counts = {"tangent_assemblies": 0, "residual_assemblies": 0, "factorizations": 0}
     substeps = 0
 
     def assemble(u_flat, scale, tangent=True):
         t = time.perf_counter()
+        counts["tangent_assemblies" if tangent else "residual_assemblies"] += 1
         try:
             return assembler.assemble(u_flat.reshape(-1, 3), scale, tangent)
         finally:
@@ -138,42 +143,36 @@ def _solve(
             dm.prescribed_values(uf, lam_)
             return uf
 
-        def newton_step(q_, dq, lam_, scale, f_ext, nr, lu, dm=dm):
-            """Full Newton step plus one chord correction with the same factorization.
-
-            The linearised rotations of a thin strip leave a second-order residual (mostly
-            volumetric) after each step; one extra back-substitution removes most of it. The
-            step is halved while it inverts an element or gives a non-finite residual.
-            """
+        def line_search(q_, dq, lam_, scale, f_ext, dm=dm):
+            """The Newton step q_ + alpha dq, alpha halved while the step inverts an element or
+            gives a non-finite residual. Returns (alpha, q, u_full, r, r_abs, rr) or None."""
             alpha = 1.0
             for _ls in range(opt.line_search_steps + 1):
                 q_try = q_ + alpha * dq
                 uf_try = state(q_try, lam_)
                 try:
-                    r_t, _, _ = assemble(uf_try, scale, tangent=False)
+                    r_t, ra_t, _ = assemble(uf_try, scale, tangent=False)
                     rr_t = dm.reduce(r_t) - f_ext
                     if np.isfinite(rr_t).all():
-                        break
+                        return alpha, q_try, uf_try, r_t, ra_t, rr_t
                 except NonPositiveJacobian:
                     pass
                 alpha *= 0.5
-            else:
+            return None
+
+        def chord_step(q_, dq, lam_, scale, f_ext, nr, dm=dm):
+            """A step with an older factorization, kept only if it cuts the residual by
+            ``chord_contraction``. Returns (q, u_full, r, r_abs, rr) or None."""
+            q_c = q_ + dq
+            try:
+                uf_c = state(q_c, lam_)
+                r_c, ra_c, _ = assemble(uf_c, scale, tangent=False)
+            except NonPositiveJacobian:
                 return None
-            log.debug("step length %.3g", alpha)
-            if opt.chord:
-                t = time.perf_counter()
-                q_c = q_try + lu(-rr_t)
-                timings["linear_solve_s"] += time.perf_counter() - t
-                try:
-                    uf_c = state(q_c, lam_)
-                    r_c, ra_c, K_c = assemble(uf_c, scale)
-                    rr_c = dm.reduce(r_c) - f_ext
-                    if np.isfinite(rr_c).all() and np.linalg.norm(rr_c) < np.linalg.norm(rr_t):
-                        return q_c, uf_c, r_c, ra_c, K_c, rr_c
-                except NonPositiveJacobian:
-                    pass
-            r_t, ra_t, K_t = assemble(uf_try, scale)
-            return q_try, uf_try, r_t, ra_t, K_t, rr_t
+            rr_c = dm.reduce(r_c) - f_ext
+            if np.isfinite(rr_c).all() and np.linalg.norm(rr_c) < opt.chord_contraction * nr:
+                return q_c, uf_c, r_c, ra_c, rr_c
+            return None
 
         def dirichlet_predictor(q_, lam0, lam1, stage=stage, dm=dm, pattern=pattern):
             """Linear response of the free unknowns to the change of the prescribed values
@@ -189,7 +188,8 @@ def _solve(
             Kdu = np.bincount(assembler.edof.ravel(), Kdu.ravel(), minlength=ndof)
             rhs = dm.reduce(r0 + Kdu) - dm.external_force(lam1)
             t = time.perf_counter()
-            dq = lin_factor(pattern.matrix(Ke0))(-rhs)
+            dq = lin_factor(pattern.matrix(Ke0, upper))(-rhs)
+            counts["factorizations"] += 1
             timings["linear_solve_s"] += time.perf_counter() - t
             return q_ + dq if np.all(np.isfinite(dq)) else q_
 
@@ -200,12 +200,14 @@ def _solve(
             q_ = q_start.copy()
             uf = state(q_, lam_)
             try:
-                r, r_abs, Ke = assemble(uf, scale)
+                r, r_abs, _ = assemble(uf, scale, tangent=False)
             except NonPositiveJacobian as exc:
                 return False, q_, 0, uf, None, str(exc)
             rr = dm.reduce(r) - f_ext
             r0 = float(np.linalg.norm(rr))
             dq_inf = np.inf
+            lu = None  # the factorization in use (of the current or an earlier state)
+            chords = 0  # chord steps taken with it
             for it in range(1, opt.max_iterations + 1):
                 if should_stop is not None and should_stop():
                     raise Cancelled("stopped on request")
@@ -244,17 +246,39 @@ def _solve(
                 # converged on the residual, or on an increment at round-off level
                 if nr <= opt.rtol * fref or (dq_inf <= 1e-12 * length and nr <= 1e-5 * fref):
                     return True, q_, it - 1, uf, r, ""
-                t = time.perf_counter()
-                lu = lin_factor(pattern.matrix(Ke))
-                dq = lu(-rr)
-                timings["linear_solve_s"] += time.perf_counter() - t
-                if not np.all(np.isfinite(dq)):
-                    return False, q_, it, uf, r, "singular tangent"
-                step = newton_step(q_, dq, lam_, scale, f_ext, nr, lu)
+                # modified Newton: keep the factorization while chord steps contract the
+                # residual well (each costs a residual and a back-substitution); else refresh
+                step = None
+                if lu is not None and chords < opt.max_chord_steps:
+                    t = time.perf_counter()
+                    dq = lu(-rr)
+                    timings["linear_solve_s"] += time.perf_counter() - t
+                    if np.all(np.isfinite(dq)):
+                        step = chord_step(q_, dq, lam_, scale, f_ext, nr)
+                    chords += 1
                 if step is None:
-                    return False, q_, it, uf, r, "no admissible Newton step (det F <= 0)"
-                dq_inf = float(np.abs(step[0] - q_).max(initial=0.0))
-                q_, uf, r, r_abs, Ke, rr = step
+                    try:
+                        _, _, Ke = assemble(uf, scale)
+                    except NonPositiveJacobian as exc:
+                        return False, q_, it, uf, r, str(exc)
+                    t = time.perf_counter()
+                    lu = lin_factor(pattern.matrix(Ke, upper))
+                    counts["factorizations"] += 1
+                    dq = lu(-rr)
+                    timings["linear_solve_s"] += time.perf_counter() - t
+                    chords = 0
+                    if not np.all(np.isfinite(dq)):
+                        return False, q_, it, uf, r, "singular tangent"
+                    ls = line_search(q_, dq, lam_, scale, f_ext)
+                    if ls is None:
+                        return False, q_, it, uf, r, "no admissible Newton step (det F <= 0)"
+                    alpha, *step = ls
+                    log.debug("step length %.3g", alpha)
+                    if alpha < 1.0:
+                        lu = None  # a damped step: the next one gets a fresh tangent
+                q_new = step[0]
+                dq_inf = float(np.abs(q_new - q_).max(initial=0.0))
+                q_, uf, r, r_abs, rr = step
             return (
                 False,
                 q_,
@@ -285,6 +309,7 @@ def _solve(
                         history,
                         lin_name,
                         timings,
+                        counts,
                     )
                 lam_try = min(lam + dlam, target)
                 if target - lam_try < 1e-3 * base:
@@ -330,6 +355,7 @@ def _solve(
                             history,
                             lin_name,
                             timings,
+                            counts,
                         )
             uf = state(q, lam)
             r_full, _, _ = assemble(uf, stage.field_scale(lam), tangent=False)
@@ -348,4 +374,4 @@ def _solve(
             if on_report is not None:
                 on_report(rep)
         u = state(q, lam)
-    return SolveResult("completed", "", reports, history, lin_name, timings)
+    return SolveResult("completed", "", reports, history, lin_name, timings, counts)

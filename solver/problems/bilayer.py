@@ -20,6 +20,7 @@ from solver.fem.mesh import graded_coordinates
 from solver.fem.newton import Report, Stage
 from solver.problems.common import ProblemSetup, box_mesh, newton_options, reaction
 
+DEFAULT_INTEGRATION = "reduced"  # hex20 Gauss rule when a case does not say (docs/elements.md)
 DEFAULT_MESH = MeshSpec(
     elements_length=60, elements_width=4, elements_per_layer=1, order=2, grading=1.0
 )
@@ -80,6 +81,7 @@ def build(case: BilayerCase, symmetric: bool | None = None) -> ProblemSetup:
         ms.order,
         ms.grading,
         y_edges=y_edges,
+        grading_thickness=ms.grading_thickness,
     )
     active, passive = case.active.build(), case.passive.build()
     field = np.array([0.0, 0.0, ld.voltage_V / ta])
@@ -123,4 +125,12 @@ def build(case: BilayerCase, symmetric: bool | None = None) -> ProblemSetup:
         else "full width",
         "mesh": ms.model_dump(),
     }
-    return ProblemSetup(mesh, regions, [stage], newton_options(case.solver), step_values, prov)
+    return ProblemSetup(
+        mesh,
+        regions,
+        [stage],
+        newton_options(case.solver),
+        step_values,
+        prov,
+        quad_order=ms.quadrature_order(DEFAULT_INTEGRATION),
+    )

@@ -20,6 +20,7 @@ class ProblemSetup:
     options: NewtonOptions
     step_values: Callable[[Report], dict]  # one result row per reported load level
     provenance: dict = field(default_factory=dict)
+    quad_order: int | None = None  # Gauss points per direction; None: the element's full rule
 
 
 def newton_options(spec) -> NewtonOptions:
@@ -45,14 +46,16 @@ def box_mesh(
     grading: float,
     y0: float = 0.0,
     y_edges: np.ndarray | None = None,
+    grading_thickness: float = 0.0,
 ) -> Mesh:
     """Layered box [0, length] x [y0, y0 + width] x stacked layers (name, thickness, elements).
 
     X is graded by ``grading`` (0 uniform .. 1 cosine); Y is uniform unless ``y_edges`` (mm)
-    gives the element boundaries."""
+    gives the element boundaries; each layer is graded towards its two faces by
+    ``grading_thickness`` (0 uniform .. 1 cosine)."""
     z, zs = 0.0, []
     for name, t, n in layers:
-        zs.append((name, np.linspace(z, z + t, n + 1)))
+        zs.append((name, z + graded_coordinates(t, n, grading_thickness)))
         z += t
     return layered_box(
         graded_coordinates(length, n_length, grading),

@@ -18,6 +18,7 @@ from solver.fem.constraints import Dirichlet, Tie, constant, ramp
 from solver.fem.newton import Report, Stage
 from solver.problems.common import ProblemSetup, box_mesh, newton_options, reaction
 
+DEFAULT_INTEGRATION = "full"  # hex20 Gauss rule when a case does not say (docs/elements.md)
 DEFAULT_MESH = MeshSpec(
     elements_length=24, elements_width=4, elements_per_layer=2, order=2, grading=0.5
 )
@@ -109,5 +110,11 @@ def build(case: PureShearCase) -> ProblemSetup:
         "mesh": ms.model_dump(),
     }
     return ProblemSetup(
-        mesh, regions, [stage1, stage2], newton_options(case.solver), step_values, prov
+        mesh,
+        regions,
+        [stage1, stage2],
+        newton_options(case.solver),
+        step_values,
+        prov,
+        quad_order=ms.quadrature_order(DEFAULT_INTEGRATION),
     )

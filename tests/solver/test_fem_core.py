@@ -66,10 +66,14 @@ def fiber_field_regions(mesh, E=(0.0, 0.0, 9000.0)):
     return {"body": Region(mesh.regions["body"], mat, np.array(E))}
 
 
-@pytest.mark.parametrize("cell_type", ["hexahedron20", "hexahedron27", "hexahedron"])
-def test_patch_test_homogeneous_deformation_is_exact(cell_type, rng):
+@pytest.mark.parametrize(
+    "cell_type, quad",
+    [("hexahedron20", None), ("hexahedron20", 2), ("hexahedron27", None), ("hexahedron", None)],
+    ids=["hex20", "hex20-reduced", "hex27", "hex8"],
+)
+def test_patch_test_homogeneous_deformation_is_exact(cell_type, quad, rng):
     mesh = distort(box(cell_type=cell_type), rng)
-    asm = Assembler(mesh, fiber_field_regions(mesh))
+    asm = Assembler(mesh, fiber_field_regions(mesh), quad_order=quad)
     F0 = np.array([[1.15, 0.05, 0.0], [-0.03, 0.92, 0.02], [0.01, 0.0, 1.04]])
     X = mesh.points
     p = X.min(axis=0), X.max(axis=0)
@@ -84,9 +88,10 @@ def test_patch_test_homogeneous_deformation_is_exact(cell_type, rng):
     assert np.abs(F - F0).max() < 1e-10
 
 
-def test_assembled_tangent_equals_fd_of_residual(rng):
+@pytest.mark.parametrize("quad", [None, 2], ids=["full", "reduced"])
+def test_assembled_tangent_equals_fd_of_residual(quad, rng):
     mesh = distort(box((2, 1, 2), (4.0, 1.0, 0.5)), rng)
-    asm = Assembler(mesh, fiber_field_regions(mesh))
+    asm = Assembler(mesh, fiber_field_regions(mesh), quad_order=quad)
     u = 0.01 * rng.standard_normal((mesh.n_nodes, 3))
     r, _, Ke = asm.assemble(u, 1.0)
     red = np.arange(asm.ndof)
@@ -101,19 +106,54 @@ def test_assembled_tangent_equals_fd_of_residual(rng):
         assert np.linalg.norm(fd - K @ d) <= 1e-6 * np.linalg.norm(fd)
 
 
+@pytest.mark.parametrize("n_width", [1, 2])
+def test_reduced_integration_hex20_has_no_spurious_zero_energy_mode(n_width):
+    """A clamped strip with one element per layer (the bilayer's default layout): the 2x2x2
+    rule only softens the element, so its softest mode stays close to the 3x3x3 rule's; a
+    spurious (hourglass) mode would put an eigenvalue near zero."""
+    mesh = layered_box(
+        graded_coordinates(20.0, 8, 1.0),
+        np.linspace(0, 2.0, n_width + 1),
+        [("body", np.linspace(0, 0.5, 3))],
+        "hexahedron20",
+    )
+    mat = preset("silicone")
+    clamp = mesh.nodes_where(lambda x, y, z: np.isclose(x, 0))
+    dm = DofMap.build(3 * mesh.n_nodes, [Dirichlet(clamp, c, constant(0.0)) for c in range(3)], [])
+    lowest = {}
+    for quad in (2, 3):
+        asm = Assembler(
+            mesh, {"body": Region(mesh.regions["body"], mat, np.zeros(3))}, quad_order=quad
+        )
+        _, _, Ke = asm.assemble(np.zeros((mesh.n_nodes, 3)), 0.0)
+        K = SparsePattern(asm.edof, dm.red, dm.n_red).matrix(Ke).toarray()
+        ev = np.linalg.eigvalsh(K)
+        lowest[quad] = ev[:6]
+    assert (lowest[2] > 0.3 * lowest[3]).all() and (lowest[2] <= lowest[3] * (1 + 1e-9)).all()
+
+
 def test_reduced_pattern_equals_T_K_T(rng):
     mesh = box((2, 1, 1))
     asm = Assembler(mesh, fiber_field_regions(mesh))
     clamp = mesh.nodes_where(lambda x, y, z: np.isclose(x, 0))
     tip = mesh.nodes_where(lambda x, y, z: np.isclose(x, 1))
-    dm = DofMap.build(asm.ndof, [Dirichlet(clamp, c, constant(0.0)) for c in range(3)],
-                      [Tie(tip, 2, force_N=constant(1.0))])
+    dm = DofMap.build(
+        asm.ndof,
+        [Dirichlet(clamp, c, constant(0.0)) for c in range(3)],
+        [Tie(tip, 2, force_N=constant(1.0))],
+    )
     _, _, Ke = asm.assemble(0.01 * rng.standard_normal((mesh.n_nodes, 3)), 0.5)
     full = SparsePattern(asm.edof, np.arange(asm.ndof), asm.ndof).matrix(Ke)
-    T = sp.csr_matrix((np.ones((dm.red >= 0).sum()), (np.flatnonzero(dm.red >= 0),
-                      dm.red[dm.red >= 0])), shape=(asm.ndof, dm.n_red))
-    red = SparsePattern(asm.edof, dm.red, dm.n_red).matrix(Ke)
+    T = sp.csr_matrix(
+        (np.ones((dm.red >= 0).sum()), (np.flatnonzero(dm.red >= 0), dm.red[dm.red >= 0])),
+        shape=(asm.ndof, dm.n_red),
+    )
+    pattern = SparsePattern(asm.edof, dm.red, dm.n_red)
+    red = pattern.matrix(Ke)
     assert abs(red - T.T @ full @ T).max() < 1e-12 * abs(full).max()
+    upper = pattern.matrix(Ke, upper=True)  # what a symmetric solver is given
+    assert upper.has_sorted_indices
+    assert abs(upper - sp.triu(red)).max() == 0.0
 
 
 def test_quadratic_convergence_in_a_large_rotation_step():
@@ -130,7 +170,7 @@ def test_quadratic_convergence_in_a_large_rotation_step():
         return ((X[ends] * [1 + 0.3 * lam, 1.0, 1.0]) @ R.T - X[ends])[:, c]
 
     bcs = [Dirichlet(ends, c, lambda lam, c=c: target(lam, c)) for c in range(3)]
-    res = solve(asm, [Stage("rotate", 9, bcs)], NewtonOptions(chord=False))
+    res = solve(asm, [Stage("rotate", 9, bcs)], NewtonOptions(max_chord_steps=0))
     assert res.status == "completed"
     assert len({h["lam"] for h in res.history}) == 9  # no cut-back was needed
     for lam in np.arange(1, 10) / 9:
@@ -146,8 +186,11 @@ def homogeneous_block(mat, field=(0.0, 0.0, 0.0), n=(2, 2, 1)):
     mesh = box(n)
     asm = Assembler(mesh, {"body": Region(mesh.regions["body"], mat, np.array(field))})
     mirrors = [
-        Dirichlet(mesh.nodes_where(lambda x, y, z, c=c: np.isclose(mesh.points[:, c], 0)), c,
-                  constant(0.0))
+        Dirichlet(
+            mesh.nodes_where(lambda x, y, z, c=c: np.isclose(mesh.points[:, c], 0)),
+            c,
+            constant(0.0),
+        )
         for c in range(3)
     ]
     return mesh, asm, mirrors
@@ -188,9 +231,19 @@ def test_voltage_controlled_film_ends_at_the_pull_in_limit_point():
     mat = FiberDE(c10=0.1, c01=0.0, eps_r=4.0)
     p = pull_in(mat)
     mesh, asm, bcs = homogeneous_block(mat, (0.0, 0.0, 1.3 * p.field_V_per_mm), n=(1, 1, 1))
-    res = solve(asm, [Stage("field", 4, bcs, field_scale=lambda lam: lam,
-                            values=lambda lam: {"field": lam * 1.3 * p.field_V_per_mm})],
-                NewtonOptions(min_increment=1e-4))
+    res = solve(
+        asm,
+        [
+            Stage(
+                "field",
+                4,
+                bcs,
+                field_scale=lambda lam: lam,
+                values=lambda lam: {"field": lam * 1.3 * p.field_V_per_mm},
+            )
+        ],
+        NewtonOptions(min_increment=1e-4),
+    )
     assert res.status == "limit_point"
     assert "no equilibrium beyond" in res.message
     last = res.reports[-1]  # every converged report is kept
@@ -221,8 +274,13 @@ def test_rigid_tie_with_dead_load_reproduces_homogeneous_pure_shear():
     def st2(reports):
         P1 = reports[-1].internal_force.reshape(-1, 3)[bottom, 1].sum()
         hold2 = [Dirichlet(b.nodes, b.component, constant(b.value_mm(1.0))) for b in hold]
-        return Stage("voltage", 4, hold2, ties=[Tie(bottom, 1, force_N=constant(P1))],
-                     field_scale=lambda lam: lam)
+        return Stage(
+            "voltage",
+            4,
+            hold2,
+            ties=[Tie(bottom, 1, force_N=constant(P1))],
+            field_scale=lambda lam: lam,
+        )
 
     res = solve(asm, [st1, st2])
     assert res.status == "completed"

@@ -49,7 +49,7 @@ def test_symmetric_half_model_equals_full_model():
     out = []
     for sym in (True, False):
         s = bilayer.build(case, symmetric=sym)
-        res = solve(Assembler(s.mesh, s.regions), s.stages, s.options)
+        res = solve(Assembler(s.mesh, s.regions, quad_order=s.quad_order), s.stages, s.options)
         out.append(s.step_values(res.reports[-1]))
     assert out[0]["tip_uz_mm"] == pytest.approx(out[1]["tip_uz_mm"], rel=1e-7)
     assert out[0]["tip_ux_mm"] == pytest.approx(out[1]["tip_ux_mm"], rel=1e-6)
@@ -97,9 +97,20 @@ def test_tensile_gauge_stress_matches_homogeneous_uniaxial():
         assert s["nominal_stress_MPa"] == pytest.approx(s["homogeneous_stress_MPa"], rel=0.02)
 
 
+def test_reduced_integration_needs_two_elements_through_a_quarter_model():
+    mesh = {"elements_length": 12, "elements_width": 4, "elements_per_layer": 2}
+    with pytest.raises(CaseError, match="mesh.integration 'reduced' needs"):
+        parse_case({"problem": "tensile", "mesh": {**mesh, "integration": "reduced"}})
+    parse_case(
+        {"problem": "tensile", "mesh": {**mesh, "elements_per_layer": 4, "integration": "reduced"}}
+    )
+
+
 def test_default_mesh_is_filled_in_and_hashed():
     case = resolve_case({})
     assert case.mesh is not None and case.mesh.elements_length >= 30
+    assert case.mesh.integration == "reduced"  # the bilayer's hex20 default (docs/elements.md)
+    assert resolve_case({"problem": "tensile"}).mesh.integration == "full"
     blocked = resolve_case({"loading": {"tip": "blocked"}})
     assert blocked.mesh.elements_length > case.mesh.elements_length
 
@@ -118,6 +129,18 @@ def test_default_mesh_is_filled_in_and_hashed():
         (
             {"mesh": {"elements_length": 0, "elements_width": 2, "elements_per_layer": 1}},
             "mesh.elements_length",
+        ),
+        (
+            {
+                "mesh": {
+                    "elements_length": 4,
+                    "elements_width": 2,
+                    "elements_per_layer": 1,
+                    "order": 27,
+                    "integration": "reduced",
+                }
+            },
+            "mesh",
         ),
     ],
 )

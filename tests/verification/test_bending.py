@@ -20,16 +20,19 @@ E_YOUNG = 9 * MAT.bulk * MAT.shear_modulus / (3 * MAT.bulk + MAT.shear_modulus)
 EI = E_YOUNG * H**4 / 12
 
 
-def cantilever(load_parameter: float, nx: int = 25, n_cross: int = 2, reports: int = 1):
+def cantilever(
+    load_parameter: float, nx: int = 25, n_cross: int = 2, reports: int = 1, quad: int = 3
+):
     """Tip displacement (u_x, u_z) of the clamped cantilever under a dead tip load P (along Z)
-    with P L^2 / EI = load_parameter, hex20, cosine-graded along X."""
+    with P L^2 / EI = load_parameter, hex20 with ``quad`` Gauss points per direction,
+    cosine-graded along X."""
     mesh = layered_box(
         graded_coordinates(L, nx, 1.0),
         np.linspace(0, H, n_cross + 1),
         [("beam", np.linspace(0, H, n_cross + 1))],
         "hexahedron20",
     )
-    asm = Assembler(mesh, {"beam": Region(mesh.regions["beam"], MAT, np.zeros(3))})
+    asm = Assembler(mesh, {"beam": Region(mesh.regions["beam"], MAT, np.zeros(3))}, quad_order=quad)
     clamp = mesh.nodes_where(lambda x, y, z: np.isclose(x, 0))
     tip = mesh.nodes_where(lambda x, y, z: np.isclose(x, L))
     P = load_parameter * EI / L**2
@@ -53,41 +56,62 @@ def elastica(load_parameter: float) -> tuple[float, float]:
     k = load_parameter / L**2  # P / EI
 
     def shoot(m0):
-        sol = solve_ivp(lambda s, y: [y[1], -k * np.cos(y[0])], (0, L), [0.0, m0],
-                        rtol=1e-11, atol=1e-13)
+        sol = solve_ivp(
+            lambda s, y: [y[1], -k * np.cos(y[0])], (0, L), [0.0, m0], rtol=1e-11, atol=1e-13
+        )
         return sol.y[1, -1]
 
     m0 = brentq(shoot, 1e-9, 2 * k * L)
     sol = solve_ivp(
         lambda s, y: [y[1], -k * np.cos(y[0]), np.cos(y[0]), np.sin(y[0])],
-        (0, L), [0.0, m0, 0.0, 0.0], rtol=1e-11, atol=1e-13,
+        (0, L),
+        [0.0, m0, 0.0, 0.0],
+        rtol=1e-11,
+        atol=1e-13,
     )
     return sol.y[2, -1] - L, sol.y[3, -1]
 
 
-def test_small_tip_load_matches_euler_bernoulli():
-    _, uz, P = cantilever(1e-4)
+@pytest.mark.parametrize("quad", [2, 3], ids=["reduced", "full"])
+def test_small_tip_load_matches_euler_bernoulli(quad):
+    _, uz, P = cantilever(1e-4, quad=quad)
     assert uz == pytest.approx(P * L**3 / (3 * EI), rel=0.02)
 
 
 def test_full_integration_trilinear_hexahedra_lock():
     """The evidence for the element choice: hex8 with full integration is far too stiff."""
-    mesh = layered_box(graded_coordinates(L, 25, 1.0), np.linspace(0, H, 3),
-                       [("beam", np.linspace(0, H, 3))], "hexahedron")
+    mesh = layered_box(
+        graded_coordinates(L, 25, 1.0),
+        np.linspace(0, H, 3),
+        [("beam", np.linspace(0, H, 3))],
+        "hexahedron",
+    )
     asm = Assembler(mesh, {"beam": Region(mesh.regions["beam"], MAT, np.zeros(3))})
     clamp = mesh.nodes_where(lambda x, y, z: np.isclose(x, 0))
     tip = mesh.nodes_where(lambda x, y, z: np.isclose(x, L))
     P = 1e-4 * EI / L**2
     f = traction_nodal_forces(mesh, tip, [0, 0, P])[:, 2]
-    st = Stage("load", 1, [Dirichlet(clamp, c, constant(0.0)) for c in range(3)],
-               forces=[NodalForces(np.arange(mesh.n_nodes), 2, lambda lam: lam * f)])
+    st = Stage(
+        "load",
+        1,
+        [Dirichlet(clamp, c, constant(0.0)) for c in range(3)],
+        forces=[NodalForces(np.arange(mesh.n_nodes), 2, lambda lam: lam * f)],
+    )
     u = solve(asm, [st]).reports[-1].u[mesh.node_at((L, H / 2, H / 2)), 2]
     assert u < 0.5 * P * L**3 / (3 * EI)
 
 
-@pytest.mark.parametrize("load_parameter", [2.0, pytest.param(5.0, marks=pytest.mark.slow)])
-def test_large_dead_tip_load_matches_elastica(load_parameter):
-    ux, uz, _ = cantilever(load_parameter, reports=4)
+@pytest.mark.parametrize(
+    "load_parameter, quad",
+    [
+        (2.0, 2),
+        pytest.param(2.0, 3, marks=pytest.mark.slow),
+        pytest.param(5.0, 2, marks=pytest.mark.slow),
+    ],
+    ids=["2-reduced", "2-full", "5-reduced"],
+)
+def test_large_dead_tip_load_matches_elastica(load_parameter, quad):
+    ux, uz, _ = cantilever(load_parameter, reports=4, quad=quad)
     ex, ez = elastica(load_parameter)
     assert uz == pytest.approx(ez, rel=0.01)
     assert ux == pytest.approx(ex, rel=0.02, abs=0.01 * L)
