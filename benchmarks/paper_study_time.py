@@ -2,7 +2,10 @@
 paper-fig18-blocking-force.toml (default meshes, 0-4 kV) with N local workers, from an empty
 output directory (nothing reused).
 
-    python benchmarks/paper_study_time.py --workers 2
+    python benchmarks/paper_study_time.py --workers 2 [--keep OUT]
+
+``--keep OUT`` keeps each sweep's output (table.csv, plots) in OUT/fig16 and OUT/fig18, e.g.
+for ``scripts/reproduction_report.py``; OUT must not hold earlier results (nothing is reused).
 """
 
 from __future__ import annotations
@@ -24,10 +27,15 @@ def main() -> None:
     ap.add_argument(
         "--studies", default="paper-fig16-tip-deflection.toml,paper-fig18-blocking-force.toml"
     )
+    ap.add_argument("--keep", type=Path, default=None, help="keep the sweep outputs here")
     args = ap.parse_args()
     total = 0.0
     with tempfile.TemporaryDirectory() as tmp:
         for study in args.studies.split(","):
+            short = study.split("-")[1] if study.startswith("paper-") else Path(study).stem
+            out = args.keep / short if args.keep else Path(tmp) / study
+            if out.exists() and any(out.iterdir()):
+                raise SystemExit(f"{out} is not empty: the timing must start from nothing")
             t0 = time.perf_counter()
             subprocess.run(
                 [
@@ -39,7 +47,7 @@ def main() -> None:
                     "--workers",
                     str(args.workers),
                     "--out",
-                    f"{tmp}/{study}",
+                    str(out),
                     "--no-fields",
                     "--quiet",
                 ],

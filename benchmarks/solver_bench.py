@@ -4,6 +4,11 @@ steps, on a sequence of meshes. Prints DOFs, wall time, Newton iterations, time 
 split into assembly and linear solve, peak memory and the tip reaction.
 
     python benchmarks/solver_bench.py [--solver scipy|pardiso] [--meshes 20x2x2,40x4x2,...]
+                                      [--integration reduced|full]
+
+hex20, 2x2x2 Gauss points by default (what the bilayer uses; ``full`` = 3x3x3). "its" counts
+every Newton iteration, chord steps with an older factorization included; "tangents" the
+tangent assemblies (= factorizations).
 
 Each mesh runs in a child process so that its peak memory (max RSS) is its own.
 """
@@ -22,7 +27,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 
 
-def run_one(nx: int, ny: int, nz: int, solver: str) -> dict:
+def run_one(nx: int, ny: int, nz: int, solver: str, integration: str = "reduced") -> dict:
     import numpy as np
 
     from solver.fem.assembly import Assembler, Region
@@ -39,7 +44,9 @@ def run_one(nx: int, ny: int, nz: int, solver: str) -> dict:
         "hexahedron20",
     )
     asm = Assembler(
-        mesh, {"block": Region(mesh.regions["block"], preset("cotton-silicone"), np.zeros(3))}
+        mesh,
+        {"block": Region(mesh.regions["block"], preset("cotton-silicone"), np.zeros(3))},
+        quad_order=2 if integration == "reduced" else 3,
     )
     clamp = mesh.nodes_where(lambda x, y, z: np.isclose(x, 0))
     tip = mesh.nodes_where(lambda x, y, z: np.isclose(x, L))
@@ -72,6 +79,7 @@ def run_one(nx: int, ny: int, nz: int, solver: str) -> dict:
         "status": res.status,
         "wall_s": wall,
         "newton_iterations": its,
+        "tangent_assemblies": res.counts["tangent_assemblies"],
         "assembly_s_per_it": res.timings["assembly_s"] / max(its, 1),
         "linear_s_per_it": res.timings["linear_solve_s"] / max(its, 1),
         "tip_reaction_z_N": rz,
@@ -85,19 +93,30 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--solver", default="auto")
     ap.add_argument("--meshes", default="20x2x2,40x4x2,80x4x2,120x6x2")
+    ap.add_argument("--integration", default="reduced", choices=["reduced", "full"])
     ap.add_argument("--child", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child:
         nx, ny, nz = (int(v) for v in args.child.split("x"))
-        print(json.dumps(run_one(nx, ny, nz, args.solver)))
+        print(json.dumps(run_one(nx, ny, nz, args.solver, args.integration)))
         return
     print(
-        f"{'mesh':>10} {'DOFs':>7} {'wall s':>8} {'its':>4} {'asm s/it':>9} {'lin s/it':>9}"
+        f"{'mesh':>10} {'DOFs':>7} {'wall s':>8} {'its':>4} {'tang':>4} {'asm s/it':>9}"
+        f" {'lin s/it':>9}"
         f" {'asm %':>6} {'mat %':>6} {'MiB':>6} {'tip R_z N':>11} solver"
     )
     for m in args.meshes.split(","):
         out = subprocess.run(
-            [sys.executable, __file__, "--child", m, "--solver", args.solver],
+            [
+                sys.executable,
+                __file__,
+                "--child",
+                m,
+                "--solver",
+                args.solver,
+                "--integration",
+                args.integration,
+            ],
             capture_output=True,
             text=True,
             check=True,
@@ -107,6 +126,7 @@ def main() -> None:
         it = r["assembly_s_per_it"] + r["linear_s_per_it"]
         print(
             f"{r['mesh']:>10} {r['dofs']:>7} {r['wall_s']:8.2f} {r['newton_iterations']:>4}"
+            f" {r['tangent_assemblies']:>4}"
             f" {r['assembly_s_per_it']:9.3f} {r['linear_s_per_it']:9.3f}"
             f" {100 * r['assembly_s_per_it'] / it:6.1f}"
             f" {100 * r['material_share_of_assembly']:6.1f} {r['peak_rss_MiB']:6.0f}"

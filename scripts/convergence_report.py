@@ -1,10 +1,13 @@
-"""Table and plot of the bilayer mesh-convergence study (runs.json of convergence_study.py).
+"""Tables and plot of the bilayer mesh-convergence study (runs of convergence_study.py).
 
-    python scripts/convergence_report.py docs/convergence/runs.json > docs/convergence_table.md
+    python scripts/convergence_report.py docs/convergence/runs*.json > docs/convergence/table.md
 
-For each case: the default mesh's value, the value with 2x elements along the length, across
-the width and per layer, the relative change under each, and their sum as the estimate of the
-default's discretisation error (the changes are of one sign per direction in these runs).
+For each paper case (free tip deflection and blocking force at 4 kV) the report takes the
+default mesh that ``solver.problems.bilayer.default_mesh`` chooses now and, in each direction
+(length, width, per layer), the relative change between the default and the run with twice
+as many elements in that direction; when that run is missing, the change from the run with
+half as many to the default (larger than the default's own error: conservative). Their sum
+is the estimated error of the default. Every run of the case is listed below the summary.
 Also writes docs/img/convergence.png.
 """
 
@@ -14,55 +17,97 @@ import json
 import sys
 from pathlib import Path
 
+ORDER = [None, 0.0, 15.0, 30.0, 45.0, 60.0, 75.0, 90.0]
+COUNTS = ("elements_length", "elements_width", "elements_per_layer")
+DIRECTIONS = {"length": 0, "width": 1, "layers": 2}
+
 
 def label(angle) -> str:
     return "no fibres" if angle is None else f"{angle:g} deg"
 
 
+def mesh_key(m: dict) -> tuple:
+    return (
+        *(int(m[c]) for c in COUNTS),
+        float(m.get("grading_width") or 0.0),
+        float(m.get("grading_thickness") or 0.0),
+        m.get("integration") or "reduced",
+    )
+
+
+def mesh_label(key: tuple) -> str:
+    text = f"{key[0]} x {key[1]} x {key[2]}"
+    if key[3]:
+        text += " (w)"  # cosine-graded across the width
+    if key[4]:
+        text += " (t)"  # cosine-graded through each layer
+    if key[5] == "full":
+        text += " full"
+    return text
+
+
 def main() -> None:
-    runs = json.loads(Path(sys.argv[1]).read_text())
-    img = Path(sys.argv[2]) if len(sys.argv) > 2 else Path("docs/img/convergence.png")
-    by = {}
+    from solver.case import parse_case
+    from solver.problems.bilayer import default_mesh
+
+    runs = []
+    for f in sys.argv[1:]:
+        if f.endswith(".json"):
+            batch = json.loads(Path(f).read_text())
+            if "full-integration" in Path(f).name:  # runs of frde 0.1 (3x3x3 everywhere)
+                for r in batch:
+                    r["mesh"].setdefault("integration", "full")
+            runs += batch
+    img = Path("docs/img/convergence.png")
+    by: dict = {}
     for r in runs:
-        by.setdefault((r["tip"], r["angle"]), {})[r["mesh_name"]] = r
-    order = [None, 0.0, 15.0, 30.0, 45.0, 60.0, 75.0, 90.0]
-    rows = []
+        if r["status"] == "completed":
+            by.setdefault((r["tip"], r["angle"]), {})[mesh_key(r["mesh"])] = r
+    summary = []
     for tip, qty, unit, scale in (
         ("free", "tip_uz_mm", "mm", 1.0),
         ("blocked", "blocking_force_N", "uN", 1e6),
     ):
-        print(
-            f"\n### {'Free tip: u_z' if tip == 'free' else 'Blocked tip: blocking force'}"
-            f" at 4 kV ({unit})\n"
-        )
-        print(
-            "| case | default mesh | DOFs | default | 2x length | 2x width | 2x layers |"
-            " estimated error | within 1 % |"
-        )
-        print("|---|---|---|---|---|---|---|---|---|")
-        for a in order:
+        title = "Free tip: u_z" if tip == "free" else "Blocked tip: blocking force"
+        print(f"\n### {title} at 4 kV ({unit}): the default mesh\n")
+        print("| case | default mesh | DOFs | value | length | width | layers | estimated error |")
+        print("|---|---|---|---|---|---|---|---|")
+        for a in ORDER:
             d = by.get((tip, a), {})
-            if "default" not in d or d["default"]["status"] != "completed":
+            case = parse_case({"active": {"fiber_angle_deg": a}, "loading": {"tip": tip}})
+            dm = default_mesh(case).model_dump()
+            key = mesh_key(dm | {"integration": dm["integration"] or "reduced"})
+            if key not in d:
+                print(f"| {label(a)} | {mesh_label(key)} | - | not run | | | | |")
                 continue
-            base = d["default"][qty]
-            m = d["default"]["mesh"]
+            base = d[key][qty]
             cells, err = [], 0.0
-            for name in ("2x length", "2x width", "2x layers"):
-                r = d.get(name)
-                if r is None or r["status"] != "completed":
+            for i in DIRECTIONS.values():
+                up = list(key)
+                up[i] *= 2
+                down = list(key)
+                down[i] //= 2
+                if tuple(up) in d:
+                    rel, how = d[tuple(up)][qty] / base - 1.0, "2x"
+                elif key[i] % 2 == 0 and tuple(down) in d:
+                    rel, how = base / d[tuple(down)][qty] - 1.0, "from 1/2"
+                else:
                     cells.append("-")
                     continue
-                rel = r[qty] / base - 1.0
                 err += abs(rel)
-                cells.append(f"{scale * r[qty]:.5g} ({100 * rel:+.2f} %)")
-            ok = "yes" if err <= 0.01 else "**no**"
-            mesh = f"{m['elements_length']} x {m['elements_width']} x {m['elements_per_layer']}"
+                cells.append(f"{100 * rel:+.2f} % ({how})")
             print(
-                f"| {label(a)} | {mesh} | {d['default']['dofs']} | {scale * base:.5g} | "
+                f"| {label(a)} | {mesh_label(key)} | {d[key]['dofs']} | {scale * base:.5g} | "
                 + " | ".join(cells)
-                + f" | {100 * err:.2f} % | {ok} |"
+                + f" | {100 * err:.2f} % |"
             )
-            rows.append((tip, a, err))
+            summary.append((tip, a, err))
+        print(f"\n### {title} at 4 kV ({unit}): every run\n")
+        print("| case | mesh | DOFs | value |")
+        print("|---|---|---|---|")
+        for a in ORDER:
+            for key, r in sorted(by.get((tip, a), {}).items(), key=lambda kv: kv[1]["dofs"]):
+                print(f"| {label(a)} | {mesh_label(key)} | {r['dofs']} | {scale * r[qty]:.5g} |")
     try:
         import matplotlib
 
@@ -72,12 +117,12 @@ def main() -> None:
         return
     fig, ax = plt.subplots(figsize=(7, 3.5))
     for k, tip in enumerate(("free", "blocked")):
-        xs = [i + 0.2 * (2 * k - 1) for i, (t, _a, _e) in enumerate(r for r in rows if r[0] == tip)]
-        es = [100 * e for t, _a, e in rows if t == tip]
-        ax.bar(xs, es, width=0.4, label=f"{tip} tip")
-    ax.set_xticks(range(len(order)), [label(a) for a in order], rotation=30)
+        rows = [(a, e) for t, a, e in summary if t == tip]
+        xs = [ORDER.index(a) + 0.2 * (2 * k - 1) for a, _ in rows]
+        ax.bar(xs, [100 * e for _, e in rows], width=0.4, label=f"{tip} tip")
+    ax.set_xticks(range(len(ORDER)), [label(a) for a in ORDER], rotation=30)
     ax.axhline(1.0, color="k", lw=0.8, ls="--")
-    ax.set_ylabel("estimated error of the default mesh (%)")
+    ax.set_ylabel("estimated error of the default (%)")
     ax.set_title("Bilayer at 4 kV: change under 2x refinement (sum over directions)")
     ax.legend()
     fig.tight_layout()

@@ -78,8 +78,9 @@ def main() -> None:
         "--extra",
         action="append",
         default=[],
-        help="an explicit run TIP:ANGLE:LENGTH,WIDTH,PER_LAYER (ANGLE 'none' = no fibres), "
-        "stored with mesh name 'L x W x N'; repeatable; replaces the default grid",
+        help="an explicit run TIP:ANGLE:LENGTH,WIDTH,PER_LAYER[:KEY=VALUE,...] (ANGLE 'none' = "
+        "no fibres; KEY a [mesh] field such as grading_width), stored with mesh name "
+        "'L x W x N'; repeatable; replaces the default grid",
     )
     args = ap.parse_args()
     angles = (
@@ -90,16 +91,26 @@ def main() -> None:
     layers_for = [None if a == "none" else float(a) for a in args.layers_for.split(",")]
     jobs = []
     for spec in args.extra:
-        tip, a, counts = spec.split(":")
+        tip, a, counts, *more = spec.split(":")
         nl, nw, npl = (int(v) for v in counts.split(","))
-        m = parse_case({"loading": {"tip": tip}}).model_copy()
+        angle = None if a == "none" else float(a)
+        m = parse_case({"active": {"fiber_angle_deg": angle}, "loading": {"tip": tip}})
         mesh = default_mesh(m).model_dump() | {
             "elements_length": nl,
             "elements_width": nw,
             "elements_per_layer": npl,
         }
+        for kv in more[0].split(",") if more else []:
+            k, v = kv.split("=")
+            mesh[k] = v if k == "integration" else float(v)
         jobs.append(
-            (f"{nl} x {nw} x {npl}", None if a == "none" else float(a), tip, mesh, args.voltage)
+            (
+                f"{nl} x {nw} x {npl}" + (f" {more[0]}" if more else ""),
+                angle,
+                tip,
+                mesh,
+                args.voltage,
+            )
         )
     for tip in args.tips.split(",") if not args.extra else []:
         for a in angles:

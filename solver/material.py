@@ -25,6 +25,10 @@ EPS0_MPA_MM2_PER_V2 = 8.854187e-12
 """Vacuum permittivity in MPa mm^2 / V^2, so that eps * E^2 is in MPa for E in V/mm."""
 
 I3 = np.eye(3)
+_II_MINUS_ISYM = I3[:, :, None, None] * I3[None, None, :, :] - 0.5 * (
+    I3[:, None, :, None] * I3[None, :, None, :] + I3[:, None, None, :] * I3[None, :, :, None]
+)
+"""I (x) I - I^sym, the constant 4th-order tensor of the C01 term's second derivative."""
 
 
 def _outer(A: np.ndarray, B: np.ndarray) -> np.ndarray:
@@ -219,11 +223,11 @@ class FiberDE:
             sc = sc + elJ * q / 2
         dS = _outer(X, Ci) + _outer(Ci, Y) + sc[..., None, None] * _sym_product(Ci)
         if self.c01:
-            dS += k2[..., None, None] * (_outer(Ib, Ib) - _sym_product(Ib))
+            dS += k2[..., None, None] * _II_MINUS_ISYM
         if electric:
             dS -= (elJ / 2)[..., None, None] * _sym_vec_product(Ci, b)
         for AA, _If, _d1, d2 in fib:
-            dS += 2 * d2[..., None, None, None, None] * _outer(AA, AA)
+            dS += (2 * d2)[..., None, None, None, None] * _outer(AA, AA)
         return S, 2 * dS
 
     def cauchy(self, F: np.ndarray, E: np.ndarray | None = None) -> np.ndarray:

@@ -114,6 +114,16 @@ def solve_task(case_data: dict[str, Any], case_key: str, out_dir: str, fields: b
     return result
 
 
+def _estimated_cost(case) -> int:
+    """Elements of the case's (default) mesh: the sweep starts the largest cases first, so
+    that the longest solve does not start last and leave the other workers idle."""
+    try:
+        m = _solver_run().resolve_case(case).mesh
+    except (ValueError, TypeError):  # an invalid case fails quickly anyway
+        return 0
+    return m.elements_length * m.elements_width * m.elements_per_layer
+
+
 @contextlib.contextmanager
 def _single_threaded_children(workers: int) -> Iterator[None]:
     """With several worker processes, keep each one's BLAS/OpenMP to one thread (they are
@@ -188,7 +198,7 @@ class _Runner:
         interruption, cancel what has not started."""
         own = executor is None
         limit = max(1, min(workers, len(self.todo))) if own else None
-        queue = list(self.todo)
+        queue = sorted(self.todo, key=lambda k: -_estimated_cost(self.todo[k][0].case))
         suspects: set[str] = set()  # took part in a pool breakage: run alone next time
         root = str(self.store.root.resolve())  # workers may run in another directory
         with _single_threaded_children(limit or 1):

@@ -38,6 +38,9 @@ class Stage:
     forces: list[NodalForces] = field(default_factory=list)
     field_scale: Callable[[float], float] = lambda lam: 0.0
     values: Callable[[float], dict] = lambda lam: {}  # reported with each step, e.g. voltage_V
+    even_in_lam: bool = False
+    """True when the response depends on lam only through lam**2 (the only load that moves is
+    a field, which enters the energy squared): predictors then extrapolate in lam**2."""
 
 
 @dataclass
@@ -50,6 +53,7 @@ class NewtonOptions:
     cut: float = 0.25
     easy_iterations: int = 5
     line_search_steps: int = 4
+    predictor_points: int = 4  # converged states the load-driven predictor extrapolates (cubic)
     max_chord_steps: int = 3  # steps with an older factorization before a fresh tangent
     chord_contraction: float = 0.5  # a chord step must cut ||r|| by this factor to be kept
     linear_solver: str | None = None
@@ -81,7 +85,8 @@ class SolveResult:
 
 
 def extrapolate(points: list[tuple[float, np.ndarray]], lam: float) -> np.ndarray:
-    """Lagrange extrapolation of the converged path (lam_i, q_i) to lam (linear or quadratic)."""
+    """Lagrange extrapolation of the converged path (lam_i, q_i) to lam, of degree
+    len(points) - 1."""
     out = np.zeros_like(points[-1][1])
     for i, (li, qi) in enumerate(points):
         w = 1.0
@@ -315,11 +320,16 @@ def _solve(
                 if target - lam_try < 1e-3 * base:
                     lam_try = target
                 # prescribed displacements that move: the linear (Dirichlet) predictor from the
-                # converged state; loads and fields only: extrapolate the converged path
+                # converged state; loads and fields only: extrapolate the converged path (in
+                # lam**2 when the response is even in lam)
                 if moving:
                     q_pred = dirichlet_predictor(q, lam, lam_try)
                 elif len(path) > 1:
-                    q_pred = extrapolate(path[-3:], lam_try)
+                    pts = path[-opt.predictor_points :]
+                    if stage.even_in_lam:
+                        q_pred = extrapolate([(lv**2, qv) for lv, qv in pts], lam_try**2)
+                    else:
+                        q_pred = extrapolate(pts, lam_try)
                 else:
                     q_pred = q
                 ok, q_new, its, uf, r, why = newton(q_pred, lam_try)

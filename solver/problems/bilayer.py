@@ -22,7 +22,7 @@ from solver.problems.common import ProblemSetup, box_mesh, newton_options, react
 
 DEFAULT_INTEGRATION = "reduced"  # hex20 Gauss rule when a case does not say (docs/elements.md)
 DEFAULT_MESH = MeshSpec(
-    elements_length=60, elements_width=4, elements_per_layer=1, order=2, grading=1.0
+    elements_length=30, elements_width=4, elements_per_layer=1, order=2, grading=1.0
 )
 """The default for a free tip; ``default_mesh`` refines it where the convergence study
 (docs/convergence.md) shows it must: across the width and through each layer when the fibres
@@ -32,28 +32,34 @@ force converges slowly in the boundary layer at the blocked face)."""
 
 
 def default_mesh(case: BilayerCase) -> MeshSpec:
-    """The converged default mesh of a bilayer case (docs/convergence.md).
+    """The default mesh of a bilayer case, from the convergence study (docs/convergence.md).
 
-    Free tip, by the fibre angle from the length: 60 x 8 x 2 below 7.5 deg, 60 x 16 x 3 from
-    7.5 to 22.5 deg (the strip curves across its width and the small deflection is a balance
-    of through-thickness gradients), 60 x 8 x 1 from 22.5 to 37.5 deg, else (and without
-    fibres) 60 x 4 x 1. Blocked tip: 128 x 8 x 3 (the blocking force converges slowly at the
-    blocked face, along the length and through the thickness).
+    Free tip, by the fibre angle from the length: below 7.5 deg 60 x 8 x 2 with full 3x3x3
+    integration (the fibres along the strip switch off inside the active layer, and two
+    Gauss points per element through a layer resolve that switch too slowly); 7.5-22.5 deg
+    30 x 12 x 3 and 22.5-37.5 deg 30 x 8 x 1, both cosine-graded across the width (the strip
+    curves across its width); else (and without fibres) 30 x 4 x 1. Blocked tip: below
+    22.5 deg 96 x 8 x 3 graded across the width, 22.5-37.5 deg 96 x 4 x 6, else 96 x 4 x 3
+    (the blocking force needs resolution at the held face).
     """
     angle = case.active.fiber_angle_deg
-    if case.loading.tip == "blocked":
-        counts = (128, 8, 3)
-    elif angle is None or angle >= 37.5:
-        counts = (60, 4, 1)
+    counts, grading_width, integration = (30, 4, 1), 0.0, None
+    blocked = case.loading.tip == "blocked"
+    if angle is None or angle >= 37.5:
+        counts = (96, 4, 3) if blocked else (30, 4, 1)
     elif angle >= 22.5:
-        counts = (60, 8, 1)
+        counts, grading_width = ((96, 4, 6), 0.0) if blocked else ((30, 8, 1), 1.0)
+    elif blocked:
+        counts, grading_width = (96, 8, 3), 1.0
     elif angle >= 7.5:
-        counts = (60, 16, 3)
+        counts, grading_width = (30, 12, 3), 1.0
     else:
-        counts = (60, 8, 2)
+        counts, integration = (60, 8, 2), "full"
     return DEFAULT_MESH.model_copy(
         update=dict(
-            zip(("elements_length", "elements_width", "elements_per_layer"), counts, strict=True)
+            zip(("elements_length", "elements_width", "elements_per_layer"), counts, strict=True),
+            grading_width=grading_width,
+            integration=integration,
         )
     )
 
@@ -106,6 +112,7 @@ def build(case: BilayerCase, symmetric: bool | None = None) -> ProblemSetup:
         dirichlet=bcs,
         field_scale=lambda lam: lam,
         values=lambda lam: {"voltage_V": lam * ld.voltage_V},
+        even_in_lam=True,  # only the field moves, and it enters squared
     )
 
     def step_values(rep: Report) -> dict:

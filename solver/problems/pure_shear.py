@@ -91,6 +91,7 @@ def build(case: PureShearCase) -> ProblemSetup:
             ties=[Tie(bottom, 1, force_N=constant(P1), name="dead load")],
             field_scale=lambda lam: lam,
             values=lambda lam: {"voltage_V": lam * ld.voltage_V},
+            even_in_lam=True,  # the dead load is held; only the field moves, entering squared
         )
 
     stage2.expected_reports = ld.increments

@@ -9,7 +9,7 @@ from solver.fem.assembly import Assembler, Region, SparsePattern
 from solver.fem.constraints import Dirichlet, DofMap, Tie, constant, ramp
 from solver.fem.elements import ELEMENTS
 from solver.fem.mesh import graded_coordinates, layered_box
-from solver.fem.newton import NewtonOptions, Stage, solve
+from solver.fem.newton import NewtonOptions, Stage, extrapolate, solve
 from solver.homogeneous import biaxial_field, pull_in, pure_shear, uniaxial
 from solver.material import FiberDE, preset
 
@@ -291,3 +291,41 @@ def test_rigid_tie_with_dead_load_reproduces_homogeneous_pure_shear():
     assert np.allclose(stretch, hom.stretch_vertical, rtol=1e-6)
     P1 = res.reports[3].internal_force.reshape(-1, 3)[bottom, 1].sum()
     assert abs(P1) == pytest.approx(hom.dead_load_N * W / W, rel=1e-6)
+
+
+def test_path_extrapolation_is_exact_for_polynomials_and_even_paths():
+    """The load-driven predictor: Lagrange extrapolation of degree n - 1 through n converged
+    states reproduces a polynomial path of that degree, and, in lam**2, an even one."""
+    q = lambda lam: np.array([1 + 2 * lam - lam**2 + 0.5 * lam**3, 3 * lam])  # noqa: E731
+    pts = [(lam, q(lam)) for lam in (0.1, 0.25, 0.4, 0.5)]
+    assert np.allclose(extrapolate(pts, 0.8), q(0.8))
+    even = lambda lam: np.array([1 + 2 * lam**2 + 3 * lam**4 + 4 * lam**6])  # noqa: E731
+    pts = [(lam**2, even(lam)) for lam in (0.1, 0.25, 0.4, 0.5)]
+    assert np.allclose(extrapolate(pts, 0.8**2), even(0.8))
+    assert not np.allclose(
+        extrapolate([(lam, v) for (lam, v) in [(0.1, even(0.1)), (0.25, even(0.25))]], 0.8),
+        even(0.8),
+    )
+
+
+def test_even_predictor_changes_the_work_not_the_answer():
+    """A field-driven bilayer solved with the predictor in lam**2 and in lam: same tip
+    deflection (to the Newton tolerance), and the even predictor needs fewer tangents."""
+    from solver.case import parse_case
+    from solver.problems import bilayer
+
+    case = parse_case(
+        {
+            "loading": {"voltage_V": 3000.0, "increments": 2},
+            "mesh": {"elements_length": 20, "elements_width": 2, "elements_per_layer": 1},
+        }
+    )
+    out = {}
+    for even in (True, False):
+        s = bilayer.build(case)
+        s.stages[0].even_in_lam = even
+        res = solve(Assembler(s.mesh, s.regions, quad_order=s.quad_order), s.stages, s.options)
+        assert res.status == "completed"
+        out[even] = (s.step_values(res.reports[-1])["tip_uz_mm"], res.counts["tangent_assemblies"])
+    assert out[True][0] == pytest.approx(out[False][0], rel=1e-4)
+    assert out[True][1] < out[False][1]

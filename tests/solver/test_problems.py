@@ -198,3 +198,29 @@ def test_load_case_reads_toml_and_json(tmp_path):
     q.write_text("problem = 'bilayer'\n[geometry\n")
     with pytest.raises(CaseError, match="c.toml"):
         load_case(q)
+
+
+def test_grading_through_the_layers_and_across_the_width():
+    """grading_thickness / grading_width put cosine-spaced element boundaries in each layer
+    and across the (full) width; the half model keeps the half of the full-width spacing."""
+    from solver.fem.mesh import graded_coordinates
+    from solver.problems import bilayer
+
+    case = parse_case(
+        {
+            "mesh": {
+                "elements_length": 4,
+                "elements_width": 4,
+                "elements_per_layer": 3,
+                "grading_thickness": 1.0,
+                "grading_width": 1.0,
+            }
+        }
+    )
+    mesh = bilayer.build(case).mesh
+    z = np.unique(np.round(mesh.points[:, 2], 12))
+    zc = graded_coordinates(0.25, 3, 1.0)
+    corners = np.concatenate([zc, 0.25 + zc[1:]])
+    assert np.allclose(z[::2], corners)  # every other z is an element boundary (hex20)
+    y = np.unique(np.round(mesh.points[:, 1], 12))
+    assert np.allclose(y[::2], graded_coordinates(10.0, 4, 1.0)[:3])

@@ -13,7 +13,7 @@ SHIPPED = {
     "paper-fig13-vhb-pure-shear.toml": 1,
     "paper-fig6-9-tensile.toml": 4,
     "fibre-angle-sweep.toml": 19 * 2 + 2,
-    "quickstart.toml": 2,
+    "quickstart.toml": 4,
 }
 
 
@@ -88,4 +88,9 @@ def test_missing_file_dask_and_workers(tmp_path, capsys):
 def test_list_prints_the_cases_in_order(capsys):
     code, out, _ = run_cli(capsys, "quickstart.toml", "--list")
     assert code == 0
-    assert out.split("\n")[:2] == ["   1  fiber_angle_deg=90", "   2  no fibres"]
+    assert out.split("\n")[:4] == [
+        "   1  fiber_angle_deg=0",
+        "   2  fiber_angle_deg=45",
+        "   3  fiber_angle_deg=90",
+        "   4  no fibres",
+    ]

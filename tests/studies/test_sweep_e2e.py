@@ -167,3 +167,24 @@ def test_frde_sweep_resumes_after_being_killed(tiny_file, tmp_path):
         assert (out / "cases" / name).stat().st_mtime_ns == mtime
     assert len(list((out / "cases").glob("*.json"))) == N_CASES
     assert len(read_table(out)) == N_CASES * len(VOLTAGES)
+
+
+def test_the_largest_cases_start_first(tmp_path):
+    """Longest-first scheduling: the sweep submits cases by their mesh size, largest first,
+    so that a long solve does not start last while the other workers sit idle."""
+    study_file = tmp_path / "sizes.toml"
+    study_file.write_text(
+        TINY.split("[sweep]")[0]
+        + '[sweep]\n"mesh.elements_length" = [4, 12, 8]\n'
+    )
+    submitted = []
+    with cf.ThreadPoolExecutor(1) as pool:
+        run_study(
+            load_study(study_file),
+            tmp_path / "out",
+            executor=pool,
+            fields=False,
+            progress=lambda e: submitted.append(e.label) if e.kind == "submit" else None,
+        )
+    lengths = [int(label.split("=")[-1]) for label in submitted]
+    assert lengths == [12, 8, 4], submitted
