@@ -10,8 +10,9 @@ then
         --peer-script ../shared/peers/felupe_bilayer.py
 
 The peer runs at its cheapest setting within 1 % of its own converged u_z(4 kV) (hex20,
-50 x 2 x 1, 32 increments); frde runs `frde solve` on the same case with its default mesh and
-eps_r = 3.23 (the peer's value).
+50 x 2 x 1, 32 increments, SuperLU); frde runs `frde solve` on the same case with its default
+mesh and eps_r = 3.23 (the peer's value), once per linear solver in ``--frde-solvers`` (``auto``
+is PARDISO when the `fast` extra is installed), each the median of ``--repeat`` processes.
 """
 
 from __future__ import annotations
@@ -55,43 +56,54 @@ def main() -> None:
         "--peer-args",
         default="--elements hex20 --nx 50 --ny 2 --nz-per-layer 1 --increments 32 --solver scipy",
     )
+    ap.add_argument("--frde-solvers", default="auto,scipy")
+    ap.add_argument("--repeat", type=int, default=3, help="frde processes per solver (median)")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         case = Path(tmp) / "b3a.toml"
         case.write_text(CASE)
         out = Path(tmp) / "frde.json"
-        t_frde, _ = timed(
-            [
-                sys.executable,
-                "-m",
-                "service.cli",
-                "solve",
-                str(case),
-                "--json",
-                str(out),
-                "--quiet",
-            ],
-            env={
-                **os.environ,
-                "PYTHONPATH": f"{REPO}{os.pathsep}{os.environ.get('PYTHONPATH', '')}",
-            },
-        )
-        r = json.loads(out.read_text())
+        frde = {}
+        for solver in args.frde_solvers.split(","):
+            times = []
+            for _ in range(args.repeat):
+                t, _ = timed(
+                    [
+                        sys.executable,
+                        "-m",
+                        "service.cli",
+                        "solve",
+                        str(case),
+                        "--json",
+                        str(out),
+                        "--quiet",
+                    ],
+                    env={
+                        **os.environ,
+                        "FRDE_LINEAR_SOLVER": solver,
+                        "PYTHONPATH": f"{REPO}{os.pathsep}{os.environ.get('PYTHONPATH', '')}",
+                    },
+                )
+                times.append(t)
+            frde[solver] = (sorted(times)[len(times) // 2], json.loads(out.read_text()))
         t_peer, peer_out = timed(
             [str(args.peer_python), str(args.peer_script), *args.peer_args.split()]
         )
         p = json.loads(peer_out.strip().splitlines()[-1])
-    uz_frde = r["steps"][-1]["tip_uz_mm"]
     uz_peer = p["uz_tip_mm"]["4000"]
-    print(f"{'code':8} {'process s':>10} {'DOFs':>7} {'Newton its':>10} {'u_z(4 kV) mm':>13}")
+    print(f"{'code':16} {'process s':>10} {'DOFs':>7} {'Newton its':>10} {'u_z(4 kV) mm':>13}")
+    for t, r in frde.values():
+        name = f"frde ({r['provenance']['linear_solver']})"
+        print(
+            f"{name:16} {t:10.2f} {r['provenance']['dofs']:>7} "
+            f"{r['provenance']['newton_iterations']:>10} {r['steps'][-1]['tip_uz_mm']:13.4f}"
+        )
     print(
-        f"{'frde':8} {t_frde:10.1f} {r['provenance']['dofs']:>7} "
-        f"{r['provenance']['newton_iterations']:>10} {uz_frde:13.4f}"
+        f"{'FElupe (scipy)':16} {t_peer:10.2f} {p['dofs']:>7} {p['newton_iterations']:>10} "
+        f"{uz_peer:13.4f}"
     )
-    print(
-        f"{'FElupe':8} {t_peer:10.1f} {p['dofs']:>7} {p['newton_iterations']:>10} {uz_peer:13.4f}"
-    )
-    print(f"speed-up (FElupe / frde): {t_peer / t_frde:.2f}x")
+    for t, r in frde.values():
+        print(f"speed-up (FElupe / frde {r['provenance']['linear_solver']}): {t_peer / t:.2f}x")
 
 
 if __name__ == "__main__":

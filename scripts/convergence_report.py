@@ -4,9 +4,10 @@
 
 For each paper case (free tip deflection and blocking force at 4 kV) the report takes the
 default mesh that ``solver.problems.bilayer.default_mesh`` chooses now and, in each direction
-(length, width, per layer), the relative change between the default and the run with twice
-as many elements in that direction; when that run is missing, the change from the run with
-half as many to the default (larger than the default's own error: conservative). Their sum
+(length, width, per layer), the relative change between the default and the run with the
+next larger number of elements in that direction (2x where it was run, else the column says); when
+there is none, the change from the run with half as many to the default (larger than the
+default's own error: conservative). Their sum
 is the estimated error of the default. Every run of the case is listed below the summary.
 Also writes docs/img/convergence.png.
 """
@@ -83,12 +84,18 @@ def main() -> None:
             base = d[key][qty]
             cells, err = [], 0.0
             for i in DIRECTIONS.values():
-                up = list(key)
-                up[i] *= 2
                 down = list(key)
                 down[i] //= 2
-                if tuple(up) in d:
-                    rel, how = d[tuple(up)][qty] / base - 1.0, "2x"
+                finer = sorted(
+                    k
+                    for k in d
+                    if k[i] > key[i] and all(k[j] == key[j] for j in range(len(key)) if j != i)
+                )
+                if finer:
+                    twice = [k for k in finer if k[i] == 2 * key[i]]
+                    k = twice[0] if twice else min(finer, key=lambda k: k[i])
+                    rel = d[k][qty] / base - 1.0
+                    how = f"{k[i] / key[i]:.3g}x"
                 elif key[i] % 2 == 0 and tuple(down) in d:
                     rel, how = base / d[tuple(down)][qty] - 1.0, "from 1/2"
                 else:

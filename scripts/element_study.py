@@ -79,7 +79,7 @@ def main() -> None:
 
     from solver.run import solve_case
 
-    print("\nBilayer B3a (no fibres, eps_r 3.23), 4 kV in 4 reports, default mesh 60 x 4 x 1")
+    print("\nBilayer B3a (no fibres, eps_r 3.23), 4 kV in 4 reports, 60 x 4 x 1 (the 0.1 default)")
     for rule in ("full", "reduced"):
         r = solve_case(
             {

@@ -103,10 +103,19 @@ def local_table(study_file: Path, out: Path) -> list[dict[str, str]]:
     return read_table(out / "table.csv")
 
 
-def slow_study(text: str = TINY, increments: int = 16) -> str:
-    """The same cases with more increments (about 1-2 s each): long enough to kill mid-way."""
-    return text.replace('name = "tiny-dask"', 'name = "slow"').replace(
-        "increments = 2", f"increments = {increments}"
+SLOW_INCREMENTS = 32
+
+
+def slow_study(text: str = TINY, increments: int = SLOW_INCREMENTS) -> str:
+    """The same cases on a finer mesh with more increments (2-3 s each): long enough to kill
+    a worker mid-case whatever the order the cases start in."""
+    return (
+        text.replace('name = "tiny-dask"', 'name = "slow"')
+        .replace("increments = 2", f"increments = {increments}")
+        .replace(
+            "mesh = {elements_length = 8, elements_width = 2, elements_per_layer = 1}",
+            "mesh = {elements_length = 40, elements_width = 2, elements_per_layer = 2}",
+        )
     )
 
 

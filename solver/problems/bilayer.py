@@ -39,18 +39,18 @@ def default_mesh(case: BilayerCase) -> MeshSpec:
     Gauss points per element through a layer resolve that switch too slowly); 7.5-22.5 deg
     30 x 12 x 3 and 22.5-37.5 deg 30 x 8 x 1, both cosine-graded across the width (the strip
     curves across its width); else (and without fibres) 30 x 4 x 1. Blocked tip: below
-    22.5 deg 96 x 8 x 3 graded across the width, 22.5-37.5 deg 96 x 4 x 6, else 96 x 4 x 3
-    (the blocking force needs resolution at the held face).
+    37.5 deg 96 x 8 x 3 graded across the width, else 96 x 4 x 3 (the blocking force needs
+    resolution at the held face, along the length and through the layers).
     """
     angle = case.active.fiber_angle_deg
     counts, grading_width, integration = (30, 4, 1), 0.0, None
     blocked = case.loading.tip == "blocked"
     if angle is None or angle >= 37.5:
         counts = (96, 4, 3) if blocked else (30, 4, 1)
-    elif angle >= 22.5:
-        counts, grading_width = ((96, 4, 6), 0.0) if blocked else ((30, 8, 1), 1.0)
     elif blocked:
         counts, grading_width = (96, 8, 3), 1.0
+    elif angle >= 22.5:
+        counts, grading_width = (30, 8, 1), 1.0
     elif angle >= 7.5:
         counts, grading_width = (30, 12, 3), 1.0
     else:

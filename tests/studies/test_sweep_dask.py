@@ -12,6 +12,7 @@ import pytest
 
 from tests.dask_support import (
     N_CASES,
+    SLOW_INCREMENTS,
     TINY,
     assert_same_table,
     kill_busy_worker,
@@ -89,7 +90,7 @@ def runs_of(client, key: str) -> int:
 
 def test_killing_a_dask_worker_mid_study_loses_no_case(cluster, tmp_path):
     cl, client = cluster
-    slow = tmp_path / "slow.toml"  # the same cases, 16 increments: ~1-2 s each
+    slow = tmp_path / "slow.toml"  # the same cases, more increments: 1-2 s each
     slow.write_text(slow_study())
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "service.cli", "sweep", str(slow), "--dask",
@@ -106,5 +107,5 @@ def test_killing_a_dask_worker_mid_study_loses_no_case(cluster, tmp_path):
     assert runs_of(client, killed) >= 2  # the killed case was re-run elsewhere, not lost
     assert f"{N_CASES} solved now" in stdout
     rows = read_table(out / "table.csv")
-    assert len(rows) == N_CASES * 16 and {r["status"] for r in rows} == {"completed"}
+    assert len(rows) == N_CASES * SLOW_INCREMENTS and {r["status"] for r in rows} == {"completed"}
     client.wait_for_workers(2, timeout=30)  # the nanny restarted the killed one
