@@ -89,7 +89,7 @@ def test_list_prints_the_cases_in_order(capsys):
     code, out, _ = run_cli(capsys, "quickstart.toml", "--list")
     assert code == 0
     assert out.split("\n")[:4] == [
-        "   1  fiber_angle_deg=0",
+        "   1  fiber_angle_deg=30",
         "   2  fiber_angle_deg=45",
         "   3  fiber_angle_deg=90",
         "   4  no fibres",
