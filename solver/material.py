@@ -45,12 +45,19 @@ def _sym_product(A: np.ndarray, B: np.ndarray | None = None) -> np.ndarray:
     return 0.5 * (t1 + t2)
 
 
-def _sym_vec_product(A: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """A_ik b_l b_j + A_il b_k b_j + b_i A_jk b_l + b_i A_jl b_k (minor-symmetric in ij and kl)."""
-    bb = b[..., :, None] * b[..., None, :]
-    t = A[..., :, None, :, None] * bb[..., None, :, None, :]  # A_ik b_j b_l
-    t = t + A[..., :, None, None, :] * bb[..., None, :, :, None]  # A_il b_j b_k
-    return t + np.swapaxes(t, -4, -3)  # + (i <-> j)
+def _inverse_symmetric(C: np.ndarray) -> np.ndarray:
+    """Inverse of a batch of symmetric 3x3 matrices by cofactors (faster than a batched LU)."""
+    c00, c01, c02 = C[..., 0, 0], C[..., 0, 1], C[..., 0, 2]
+    c11, c12, c22 = C[..., 1, 1], C[..., 1, 2], C[..., 2, 2]
+    a00 = c11 * c22 - c12 * c12
+    a01 = c02 * c12 - c01 * c22
+    a02 = c01 * c12 - c02 * c11
+    a11 = c00 * c22 - c02 * c02
+    a12 = c01 * c02 - c00 * c12
+    a22 = c00 * c11 - c01 * c01
+    det = c00 * a00 + c01 * a01 + c02 * a02
+    adj = np.stack([a00, a01, a02, a01, a11, a12, a02, a12, a22], axis=-1)
+    return (adj / det[..., None]).reshape(C.shape)
 
 
 def push_forward(CC: np.ndarray, F: np.ndarray) -> np.ndarray:
@@ -136,11 +143,11 @@ class FiberDE:
         shape = np.broadcast_shapes(F.shape[:-2], E.shape[:-1])
         F = np.broadcast_to(F, shape + (3, 3))
         E = np.broadcast_to(E, shape + (3,))
-        C = np.einsum("...ki,...kj->...ij", F, F)
+        C = np.swapaxes(F, -1, -2) @ F
         J = np.linalg.det(F)
-        Ci = np.linalg.inv(C)
+        Ci = _inverse_symmetric(C)
         I1 = np.trace(C, axis1=-2, axis2=-1)
-        I2 = 0.5 * (I1**2 - np.einsum("...ij,...ji->...", C, C))
+        I2 = 0.5 * (I1**2 - (C * C).sum(axis=(-2, -1)))  # tr(C C) of the symmetric C
         return F, E, C, J, Ci, I1, I2
 
     def _fiber_terms(self, C: np.ndarray):
@@ -150,7 +157,7 @@ class FiberDE:
             return out
         for A in self.fiber_directions():
             AA = np.outer(A, A)
-            If = np.einsum("...ij,ij->...", C, AA)
+            If = (C * AA).sum(axis=(-2, -1))
             x = If - 1.0
             on = x > 0.0
             ex = np.exp(self.k2 * x**2)
@@ -195,8 +202,8 @@ class FiberDE:
         # volumetric penalty: K J (J - 1) C^-1
         S = S + self.bulk * Je * (Je - 1) * Ci
         # electric: -eps J [1/2 (E.C^-1 E) C^-1 - (C^-1 E) (x) (C^-1 E)]
-        b = np.einsum("...ij,...j->...i", Ci, E)
-        q = np.einsum("...i,...i->...", E, b)[..., None, None]
+        b = (Ci @ E[..., None])[..., 0]
+        q = (E * b).sum(axis=-1)[..., None, None]
         bb = b[..., :, None] * b[..., None, :]
         S = S - self.eps * Je * (0.5 * q * Ci - bb)
         fib = self._fiber_terms(C)
@@ -221,14 +228,27 @@ class FiberDE:
             X = X - elJ / 2 * (0.5 * q * Ci - bb)
             Y = Y + elJ / 2 * bb
             sc = sc + elJ * q / 2
-        dS = _outer(X, Ci) + _outer(Ci, Y) + sc[..., None, None] * _sym_product(Ci)
+        # D = 2 dS/dC, built in place: each term one product pass and its additions
+        D = _outer(2 * X, Ci)
+        D += _outer(Ci, 2 * Y)
+        # s (Ci_ik Ci_jl + Ci_il Ci_jk): the second product is the first with k <-> l
+        t = (sc * Ci)[..., :, None, :, None] * Ci[..., None, :, None, :]
+        D += t
+        D += np.swapaxes(t, -1, -2)
         if self.c01:
-            dS += k2[..., None, None] * _II_MINUS_ISYM
+            D += (2 * k2)[..., None, None] * _II_MINUS_ISYM
         if electric:
-            dS -= (elJ / 2)[..., None, None] * _sym_vec_product(Ci, b)
+            # -elJ/2 (Ci_ik b_j b_l + Ci_il b_j b_k + b_i Ci_jk b_l + b_i Ci_jl b_k), doubled
+            bb = b[..., :, None] * b[..., None, :]
+            t = (-elJ * Ci)[..., :, None, :, None] * bb[..., None, :, None, :]
+            D += t
+            D += np.swapaxes(t, -1, -2)
+            t = np.swapaxes(t, -4, -3)
+            D += t
+            D += np.swapaxes(t, -1, -2)
         for AA, _If, _d1, d2 in fib:
-            dS += (2 * d2)[..., None, None, None, None] * _outer(AA, AA)
-        return S, 2 * dS
+            D += (4 * d2)[..., None, None, None, None] * _outer(AA, AA)
+        return S, D
 
     def cauchy(self, F: np.ndarray, E: np.ndarray | None = None) -> np.ndarray:
         """Cauchy stress sigma = F S F^T / J (paper Eq. 29), shape (..., 3, 3), MPa."""

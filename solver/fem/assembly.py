@@ -51,6 +51,12 @@ class Assembler:
         invJ = np.linalg.inv(Jac)
         self.dNdX = np.einsum("qaj,eqji->eqai", dNdxi, invJ)  # (ne, nq, nn, 3)
         self.dV = detJ * w  # (ne, nq) mm^3
+        # dV-weighted gradients ordered (e, a, (q, J)): one batched product per element gives
+        # the internal forces and, with the tangent's T, the element matrices
+        ne_, nq_, nn_, _ = self.dNdX.shape
+        self.G = (
+            (self.dNdX * self.dV[:, :, None, None]).transpose(0, 2, 1, 3).reshape(ne_, nn_, 3 * nq_)
+        )
         self.nn = elem.n_nodes
         self.ndof = 3 * mesh.n_nodes
         self.edof = (3 * mesh.cells[:, :, None] + np.arange(3)).reshape(len(mesh.cells), -1)
@@ -66,7 +72,7 @@ class Assembler:
     def deformation_gradient(self, u: np.ndarray, elements: np.ndarray) -> np.ndarray:
         """F at the quadrature points of ``elements``: (n, nq, 3, 3)."""
         ue = u[self.mesh.cells[elements]]  # (n, nn, 3)
-        return np.eye(3) + np.einsum("eai,eqaj->eqij", ue, self.dNdX[elements])
+        return np.eye(3) + ue.transpose(0, 2, 1)[:, None] @ self.dNdX[elements]
 
     def _chunks(self):
         for name, reg in self.regions.items():
@@ -96,28 +102,29 @@ class Assembler:
                 raise NonPositiveJacobian(f"det F = {J.min():.3g} <= 0")
             E = reg.field_V_per_mm * field_scale
             S, CC = reg.material.pk2_and_tangent(F, E, tangent=tangent)
-            P = F @ S
-            dN = self.dNdX[els]
-            dV = self.dV[els]
-            Re[els] = np.einsum("eq,eqij,eqaj->eai", dV, P, dN)
+            P = F @ S  # (n, nq, i, J)
+            G = self.G[els]
+            # Re[e, a, i] = sum_(q,J) G[e, a, (q,J)] P[e, q, i, J]
+            Re[els] = G @ P.transpose(0, 1, 3, 2).reshape(len(els), -1, 3)
             if tangent:
-                Ke[els] = self._element_tangent(F, S, CC, dN, dV)
+                Ke[els] = self._element_tangent(F, S, CC, self.dNdX[els], G)
         r = np.bincount(self.edof.ravel(), Re.ravel(), minlength=self.ndof)
         r_abs = np.bincount(self.edof.ravel(), np.abs(Re).ravel(), minlength=self.ndof)
         return r, r_abs, Ke
 
     @staticmethod
-    def _element_tangent(F, S, CC, dN, dV) -> np.ndarray:
-        """K_e[(a,i),(b,k)] = sum_q dV dN_aJ (F_iI CC_IJKL F_kK + d_ik S_JL) dN_bL."""
+    def _element_tangent(F, S, CC, dN, G) -> np.ndarray:
+        """K_e[(a,i),(b,k)] = sum_q dV dN_aJ (F_iI CC_IJKL F_kK + d_ik S_JL) dN_bL, with
+        G[e, a, (q,J)] = dV dN_aJ."""
         n, nq, nn, _ = dN.shape
         A = np.einsum("eqiI,eqIJKL,eqkK->eqiJkL", F, CC, F, optimize=True)
-        A += np.einsum("ik,eqJL->eqiJkL", np.eye(3), S)
-        # T[e,q,(i,J,k),b] = A_iJkL dN_bL
+        for i in range(3):  # the geometric (initial-stress) part d_ik S_JL
+            A[:, :, i, :, i, :] += S
+        # T[e,q,(i,J,k),b] = A_iJkL dN_bL, then ordered (e, (q,J), (i,b,k)) so that the product
+        # with G below comes out in element-dof order (a,i) x (b,k) without a final transpose
         T = A.reshape(n * nq, 27, 3) @ dN.reshape(n * nq, nn, 3).transpose(0, 2, 1)
-        T = T.reshape(n, nq, 3, 3, 3, nn).transpose(0, 1, 3, 2, 4, 5)  # (e, q, J, i, k, b)
-        G = (dN * dV[:, :, None, None]).transpose(0, 2, 1, 3).reshape(n, nn, nq * 3)  # (e, a, qJ)
-        K = G @ T.reshape(n, nq * 3, 9 * nn)  # (e, a, i k b)
-        K = K.reshape(n, nn, 3, 3, nn).transpose(0, 1, 2, 4, 3)  # (e, a, i, b, k)
+        T = T.reshape(n, nq, 3, 3, 3, nn).transpose(0, 1, 3, 2, 5, 4)  # (e, q, J, i, b, k)
+        K = G @ T.reshape(n, nq * 3, 9 * nn)  # (e, a, (i, b, k))
         return K.reshape(n, 3 * nn, 3 * nn)
 
     def energy(self, u: np.ndarray, field_scale: float) -> float:

@@ -19,6 +19,7 @@ import numpy as np
 from solver.fem.assembly import Assembler, NonPositiveJacobian, SparsePattern
 from solver.fem.constraints import Dirichlet, DofMap, NodalForces, Tie
 from solver.fem.linear import make_linear_solver
+from solver.fem.memory import keep_freed_memory
 
 log = logging.getLogger("frde.newton")
 
@@ -113,6 +114,7 @@ def _solve(
 ) -> SolveResult:
     """Run the stages in order. A stage may be given as a function of the reports so far."""
     opt = options or NewtonOptions()
+    keep_freed_memory()  # the iterations' large temporaries are reused, not re-faulted
     lin_name, lin_factor = make_linear_solver(opt.linear_solver)
     upper = bool(getattr(lin_factor, "takes_upper_triangle", False))
     ndof = assembler.ndof
