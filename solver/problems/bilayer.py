@@ -38,9 +38,10 @@ def default_mesh(case: BilayerCase) -> MeshSpec:
     integration (the fibres along the strip switch off inside the active layer, and two
     Gauss points per element through a layer resolve that switch too slowly); 7.5-22.5 deg
     30 x 12 x 3 and 22.5-37.5 deg 30 x 8 x 1, both cosine-graded across the width (the strip
-    curves across its width); else (and without fibres) 30 x 4 x 1. Blocked tip: below
-    37.5 deg 96 x 8 x 3 graded across the width, else 96 x 4 x 3 (the blocking force needs
-    resolution at the held face, along the length and through the layers).
+    curves across its width); else (and without fibres) 30 x 4 x 1. Blocked tip: graded
+    across the width 64 x 12 x 3 from 7.5 to 22.5 deg and 96 x 8 x 3 elsewhere below 37.5 deg,
+    else 96 x 4 x 3 (the blocking force needs resolution at the held face, along the length
+    and through the layers).
     """
     angle = case.active.fiber_angle_deg
     counts, grading_width, integration = (30, 4, 1), 0.0, None
@@ -48,7 +49,8 @@ def default_mesh(case: BilayerCase) -> MeshSpec:
     if angle is None or angle >= 37.5:
         counts = (96, 4, 3) if blocked else (30, 4, 1)
     elif blocked:
-        counts, grading_width = (96, 8, 3), 1.0
+        counts = (64, 12, 3) if 7.5 <= angle < 22.5 else (96, 8, 3)
+        grading_width = 1.0
     elif angle >= 22.5:
         counts, grading_width = (30, 8, 1), 1.0
     elif angle >= 7.5:
