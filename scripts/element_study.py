@@ -3,7 +3,8 @@ K = 100 mu) under a small tip load, tip deflection over Euler-Bernoulli's P L^3 
 several element types, integration orders and gradings; the softest modes of a clamped strip
 under the reduced (2x2x2) and full (3x3x3) rules (a spurious zero-energy mode shows as an
 eigenvalue near zero); then the bilayer B3a at 4 kV on its default mesh with both rules
-(answer, Newton iterations, time).
+(answer, Newton iterations, time); then the VHB pure-shear strip at 3 kV with both rules (its
+clamp force P1 and the stretch), against the homogeneous pure-shear force.
 
     python scripts/element_study.py > docs/element_study.txt
 """
@@ -99,6 +100,28 @@ def main() -> None:
             f"{p['newton_iterations']} Newton iterations, solve {p['wall_s']:.1f} s "
             f"(assembly {p['timings_s']['assembly_s']:.1f} s)"
         )
+    pure_shear_rules()
+
+
+def pure_shear_rules() -> None:
+    from solver.case import parse_case
+    from solver.homogeneous import pure_shear
+    from solver.run import solve_case
+
+    base = {"problem": "pure_shear", "loading": {"voltage_V": 3000.0, "increments": 3}}
+    hom = pure_shear(parse_case(base).material.build(), 2.0, 2.36, voltage_V=[0.0])
+    print(f"\nVHB pure shear (quarter model), 3 kV; homogeneous P1 = {hom.dead_load_N:.4f} N")
+    for counts in ((24, 4, 4), (48, 8, 4)):
+        for rule in ("full", "reduced"):
+            names = ("elements_length", "elements_width", "elements_per_layer")
+            mesh = dict(zip(names, counts, strict=True))
+            r = solve_case({**base, "mesh": {**mesh, "integration": rule}})
+            s = r["steps"]
+            print(
+                f"{counts[0]} x {counts[1]} x {counts[2]} {rule:8s}: P1 = {s[0]['dead_load_N']:.4f}"
+                f" N, stretch(3 kV) = {s[-1]['stretch_vertical']:.4f}"
+                f" ({r['provenance']['dofs']} DOFs)"
+            )
 
 
 def softest_mode(cell_type: str, n_thick: int, quad: int) -> float:

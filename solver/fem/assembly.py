@@ -80,20 +80,23 @@ class Assembler:
                 yield name, reg, reg.elements[s : s + CHUNK_ELEMENTS]
 
     # ------------------------------------------------------------------ forces and tangent
-    def assemble(self, u: np.ndarray, field_scale: float, tangent: bool = True):
+    def assemble(
+        self, u: np.ndarray, field_scale: float, tangent: bool = True, forces: bool = True
+    ):
         """Internal force (ndof,), its absolute-contribution scale (ndof,) and element matrices.
 
-        Returns (r, r_abs, Ke) with Ke (ne, 3nn, 3nn) in element dof order, or None.
-        Raises NonPositiveJacobian if any det F <= 0.
+        Returns (r, r_abs, Ke) with Ke (ne, 3nn, 3nn) in element dof order, or None without
+        ``tangent``; r and r_abs are None without ``forces`` (a tangent at a state whose forces
+        the caller has). Raises NonPositiveJacobian if any det F <= 0.
         """
         # a trial Newton state far from equilibrium may overflow the fibre exponential: the
         # caller sees the non-finite residual and cuts the step back, so no warning is due
         with np.errstate(over="ignore", invalid="ignore"):
-            return self._assemble(u, field_scale, tangent)
+            return self._assemble(u, field_scale, tangent, forces)
 
-    def _assemble(self, u: np.ndarray, field_scale: float, tangent: bool):
+    def _assemble(self, u: np.ndarray, field_scale: float, tangent: bool, forces: bool):
         ne, nn = self.mesh.n_elements, self.nn
-        Re = np.empty((ne, nn, 3))
+        Re = np.empty((ne, nn, 3)) if forces else None
         Ke = np.empty((ne, 3 * nn, 3 * nn)) if tangent else None
         for _name, reg, els in self._chunks():
             F = self.deformation_gradient(u, els)
@@ -102,12 +105,15 @@ class Assembler:
                 raise NonPositiveJacobian(f"det F = {J.min():.3g} <= 0")
             E = reg.field_V_per_mm * field_scale
             S, CC = reg.material.pk2_and_tangent(F, E, tangent=tangent)
-            P = F @ S  # (n, nq, i, J)
             G = self.G[els]
-            # Re[e, a, i] = sum_(q,J) G[e, a, (q,J)] P[e, q, i, J]
-            Re[els] = G @ P.transpose(0, 1, 3, 2).reshape(len(els), -1, 3)
+            if forces:
+                P = F @ S  # (n, nq, i, J)
+                # Re[e, a, i] = sum_(q,J) G[e, a, (q,J)] P[e, q, i, J]
+                Re[els] = G @ P.transpose(0, 1, 3, 2).reshape(len(els), -1, 3)
             if tangent:
                 Ke[els] = self._element_tangent(F, S, CC, self.dNdX[els], G)
+        if not forces:
+            return None, None, Ke
         r = np.bincount(self.edof.ravel(), Re.ravel(), minlength=self.ndof)
         r_abs = np.bincount(self.edof.ravel(), np.abs(Re).ravel(), minlength=self.ndof)
         return r, r_abs, Ke

@@ -2,8 +2,9 @@
 
 Each Newton iteration allocates and frees the same large temporaries (element matrices,
 4th-order tangents: tens of MB). By default glibc serves blocks that large with mmap and
-unmaps them on free, so every iteration pays page faults to zero-fill fresh pages: measured
-here, a tangent assembly at 40k DOFs took 0.36 s that way and 0.15 s with freed memory kept.
+unmaps them on free, so every iteration pays page faults to zero-fill fresh pages: a tangent
+assembly at 40.5k DOFs takes 0.158 s that way and 0.094 s with freed memory kept
+(`benchmarks/solver_work.py`).
 ``keep_freed_memory`` raises glibc's mmap and trim thresholds (``mallopt``) so that the
 process reuses its heap; its peak memory is unchanged, it only keeps that peak until exit.
 Set ``FRDE_KEEP_FREED_MEMORY=0`` to leave the allocator alone. A no-op off glibc.

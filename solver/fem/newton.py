@@ -127,11 +127,11 @@ def _solve(
     counts = {"tangent_assemblies": 0, "residual_assemblies": 0, "factorizations": 0}
     substeps = 0
 
-    def assemble(u_flat, scale, tangent=True):
+    def assemble(u_flat, scale, tangent=True, forces=True):
         t = time.perf_counter()
         counts["tangent_assemblies" if tangent else "residual_assemblies"] += 1
         try:
-            return assembler.assemble(u_flat.reshape(-1, 3), scale, tangent)
+            return assembler.assemble(u_flat.reshape(-1, 3), scale, tangent, forces)
         finally:
             timings["assembly_s"] += time.perf_counter() - t
 
@@ -265,7 +265,7 @@ def _solve(
                     chords += 1
                 if step is None:
                     try:
-                        _, _, Ke = assemble(uf, scale)
+                        _, _, Ke = assemble(uf, scale, forces=False)  # r is known
                     except NonPositiveJacobian as exc:
                         return False, q_, it, uf, r, str(exc)
                     t = time.perf_counter()

@@ -329,3 +329,14 @@ def test_even_predictor_changes_the_work_not_the_answer():
         out[even] = (s.step_values(res.reports[-1])["tip_uz_mm"], res.counts["tangent_assemblies"])
     assert out[True][0] == pytest.approx(out[False][0], rel=1e-4)
     assert out[True][1] < out[False][1]
+
+
+def test_tangent_without_forces_is_the_same_tangent(rng):
+    """assemble(..., forces=False) skips the internal forces, not any part of the tangent."""
+    mesh = distort(box((2, 1, 2), (4.0, 1.0, 0.5)), rng)
+    asm = Assembler(mesh, fiber_field_regions(mesh), quad_order=2)
+    u = 0.01 * rng.standard_normal((mesh.n_nodes, 3))
+    r, r_abs, Ke = asm.assemble(u, 1.0)
+    r2, r_abs2, Ke2 = asm.assemble(u, 1.0, forces=False)
+    assert r2 is None and r_abs2 is None and r is not None and r_abs is not None
+    assert np.array_equal(Ke, Ke2)
