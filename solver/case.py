@@ -114,6 +114,12 @@ class SolverSpec(_Spec):
     """Nonlinear-solver controls; the defaults suit every shipped problem."""
 
     rtol: float = Field(1e-8, gt=0.0, le=1e-2)
+    utol: float = Field(
+        1e-6,
+        gt=0.0,
+        le=1.0,
+        description="converged also needs the next correction <= utol * max |u| (soft modes)",
+    )
     max_iterations: int = Field(25, ge=2, le=200)
     min_increment_fraction: float = Field(1e-4, gt=0.0, le=0.5)
     max_substeps: int = Field(2000, ge=1, le=100000)

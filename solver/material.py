@@ -24,6 +24,11 @@ from solver.permittivity import maxwell_garnett
 EPS0_MPA_MM2_PER_V2 = 8.854187e-12
 """Vacuum permittivity in MPa mm^2 / V^2, so that eps * E^2 is in MPa for E in V/mm."""
 
+SWITCH_ROUNDOFF = 1e-12
+"""Below the fibre switch I_f = 1 by less than this (round-off), the tangent already takes the
+tension branch: an unstretched fibre (a flat start, where I_f = 1 up to round-off) then
+stiffens the first Newton step. Energy and stress are unchanged (dpsi/dI_f = 0 at I_f = 1)."""
+
 I3 = np.eye(3)
 _II_MINUS_ISYM = I3[:, :, None, None] * I3[None, None, :, :] - 0.5 * (
     I3[:, None, :, None] * I3[None, :, None, :] + I3[:, None, None, :] * I3[None, :, :, None]
@@ -151,7 +156,8 @@ class FiberDE:
         return F, E, C, J, Ci, I1, I2
 
     def _fiber_terms(self, C: np.ndarray):
-        """Per family: (A (x) A, I_f, dpsi/dI_f, d2psi/dI_f2), zero where I_f <= 1."""
+        """Per family: (A (x) A, I_f, dpsi/dI_f, d2psi/dI_f2); dpsi/dI_f is zero where I_f <= 1,
+        d2psi/dI_f2 where I_f < 1 - SWITCH_ROUNDOFF (the tension side's value at the kink)."""
         out = []
         if not self.has_fibers:
             return out
@@ -162,7 +168,12 @@ class FiberDE:
             on = x > 0.0
             ex = np.exp(self.k2 * x**2)
             d1 = np.where(on, self.k1 * x * ex, 0.0)
-            d2 = np.where(on, self.k1 * ex * (1.0 + 2.0 * self.k2 * x**2), 0.0)
+            # the tangent takes the tension branch down to I_f = 1 (to round-off): at the kink
+            # both one-sided derivatives are valid, and the tension side makes the first Newton
+            # step from an unstretched state (I_f = 1) see the fibres it is about to stretch
+            d2 = np.where(
+                x > -SWITCH_ROUNDOFF, self.k1 * ex * (1.0 + 2.0 * self.k2 * x**2), 0.0
+            )
             out.append((AA, If, d1, d2))
         return out
 

@@ -47,6 +47,7 @@ class Stage:
 @dataclass
 class NewtonOptions:
     rtol: float = 1e-8  # on ||r|| relative to the scale of the internal forces
+    utol: float = 1e-6  # the correction for the last residual, relative to max |u|
     max_iterations: int = 25
     min_increment: float = 1e-4  # of a stage's load range
     max_substeps: int = 2000
@@ -251,15 +252,30 @@ def _solve(
                         f"residual still {nr / fref:.1e} of the force scale",
                     )
                 # converged on the residual, or on an increment at round-off level
-                if nr <= opt.rtol * fref or (dq_inf <= 1e-12 * length and nr <= 1e-5 * fref):
+                dq = None
+                if dq_inf <= 1e-12 * length and nr <= 1e-5 * fref:
                     return True, q_, it - 1, uf, r, ""
+                if nr <= opt.rtol * fref:
+                    if lu is None:
+                        return True, q_, it - 1, uf, r, ""
+                    # a small residual is not enough where the structure is soft (a free
+                    # bilayer bends under tiny net moments): the correction the last
+                    # factorization gives for it must also be small against the displacements
+                    t = time.perf_counter()
+                    dq = lu(-rr)
+                    timings["linear_solve_s"] += time.perf_counter() - t
+                    if float(np.abs(dq).max(initial=0.0)) <= opt.utol * max(
+                        float(np.abs(uf).max(initial=0.0)), 1e-9 * length
+                    ):
+                        return True, q_, it - 1, uf, r, ""
                 # modified Newton: keep the factorization while chord steps contract the
                 # residual well (each costs a residual and a back-substitution); else refresh
                 step = None
                 if lu is not None and chords < opt.max_chord_steps:
-                    t = time.perf_counter()
-                    dq = lu(-rr)
-                    timings["linear_solve_s"] += time.perf_counter() - t
+                    if dq is None:
+                        t = time.perf_counter()
+                        dq = lu(-rr)
+                        timings["linear_solve_s"] += time.perf_counter() - t
                     if np.all(np.isfinite(dq)):
                         step = chord_step(q_, dq, lam_, scale, f_ext, nr)
                     chords += 1

@@ -27,6 +27,7 @@ def newton_options(spec) -> NewtonOptions:
     """NewtonOptions from a case's [solver] section."""
     return NewtonOptions(
         rtol=spec.rtol,
+        utol=spec.utol,
         max_iterations=spec.max_iterations,
         min_increment=spec.min_increment_fraction,
         max_substeps=spec.max_substeps,

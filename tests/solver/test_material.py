@@ -164,6 +164,31 @@ def test_fibres_are_tension_only_on_both_sides():
     assert not np.allclose(m45.pk2(F), i45.pk2(F))
 
 
+def test_tangent_at_the_fibre_switch_is_the_tension_side_derivative(rng):
+    """At I_f = 1 (the unstretched state) the stress has a kink: the tangent is the one-sided
+    derivative from the tension side, i.e. a forward FD of the stress into tension."""
+    for angle in (0.0, 30.0, 90.0):
+        mat = preset("cotton-silicone", angle)
+        iso = FiberDE(c10=mat.c10, c01=mat.c01, eps_r=mat.eps_r)
+        A = mat.fiber_directions()[0]
+        AA = np.outer(A, A)
+        h = 1e-7
+        # forward difference of S along dC = h A (x) A: both families stretch (or one stays
+        # at I_f = 1 exactly, contributing its tension-side stiffness times zero)
+        dS_fd = (mat.pk2(F_from_C(np.eye(3) + h * AA)) - mat.pk2(np.eye(3))) / h
+        D = mat.material_tangent(np.eye(3))
+        dS = 0.5 * np.einsum("ijkl,kl->ij", D, AA)
+        assert np.abs(dS - dS_fd).max() <= 1e-5 * np.abs(dS).max()
+        # closed form: at C = I each family adds 4 k1 A (x) A (x) A (x) A (d2psi/dI_f2 = k1)
+        fib = sum(np.einsum("i,j,k,l->ijkl", a, a, a, a) for a in mat.fiber_directions())
+        assert np.allclose(D - iso.material_tangent(np.eye(3)), 4 * mat.k1 * fib, rtol=1e-12)
+    # just into compression (beyond round-off) the fibres are off again
+    mat = preset("cotton-silicone", 0.0)
+    iso = FiberDE(c10=mat.c10, c01=mat.c01, eps_r=mat.eps_r)
+    F = np.diag([1.0 - 1e-9, 1.0, 1.0])
+    assert np.allclose(mat.material_tangent(F), iso.material_tangent(F))
+
+
 def test_coinciding_families_both_count():
     """At 0 and 90 deg the two families coincide: the fibre energy is twice one family's."""
     for angle, F in [(0.0, np.diag([1.2, 1.0, 1.0])), (90.0, np.diag([1.0, 1.2, 1.0]))]:

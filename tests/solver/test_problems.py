@@ -55,6 +55,19 @@ def test_symmetric_half_model_equals_full_model():
     assert out[0]["tip_ux_mm"] == pytest.approx(out[1]["tip_ux_mm"], rel=1e-6)
 
 
+def test_converged_tip_does_not_depend_on_the_tolerance():
+    """A free bilayer is soft in bending: a residual of 1e-8 of the force scale can still leave
+    its tip 0.1 % off (here with 30 deg fibres, whose tension-only switch makes Newton
+    oscillate). Convergence therefore also needs the next correction below utol * max |u|: the
+    default tolerances give the tip of a solve at rtol 1e-11 to 1e-6."""
+    mesh = {"elements_length": 15, "elements_width": 8, "elements_per_layer": 1,
+            "grading_width": 1.0}
+    case = {"active": {"fiber_angle_deg": 30.0}, "mesh": mesh}
+    default = solve_case(case)["steps"][-1]["tip_uz_mm"]
+    tight = solve_case({**case, "solver": {"rtol": 1e-11}})["steps"][-1]["tip_uz_mm"]
+    assert default == pytest.approx(tight, rel=1e-6)
+
+
 def test_blocked_tip_reactions_balance():
     r = solve_case(bilayer_case(90.0, tip="blocked"))
     assert r["status"] == "completed"
