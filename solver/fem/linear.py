@@ -26,24 +26,31 @@ def _scipy_factor() -> Factor:
 
 
 class _PardisoSymmetric:
-    """MKL PARDISO on the upper triangle (real symmetric indefinite, mtype -2); it is given
-    only that triangle (``takes_upper_triangle``).
+    """MKL PARDISO on the upper triangle of a real symmetric matrix; it is given only that
+    triangle (``takes_upper_triangle``).
 
-    The symbolic analysis (phase 11) runs once per sparsity pattern; each new matrix of the
-    same pattern only gets a numerical factorization (phase 22), each right-hand side a
-    solve (phase 33).
+    A stable equilibrium has a positive-definite tangent, so the first choice is a Cholesky
+    factorization (mtype 2, about a third cheaper than the pivoting LDL^T); the first matrix
+    that is not positive definite (PARDISO error -4: near a limit point, or a trial state far
+    from equilibrium) switches this solver to the symmetric-indefinite LDL^T (mtype -2) for
+    good. The symbolic analysis (phase 11) runs once per sparsity pattern and type; each new
+    matrix of the same pattern only gets a numerical factorization (phase 22), each
+    right-hand side a solve (phase 33).
     """
 
     takes_upper_triangle = True
 
     def __init__(self):
         import pypardiso
+        from pypardiso.pardiso_wrapper import PyPardisoError
 
-        self.solver = pypardiso.PyPardisoSolver(mtype=-2)
+        self._pypardiso = pypardiso
+        self._error = PyPardisoError
+        self.mtype = 2
+        self.solver = pypardiso.PyPardisoSolver(mtype=self.mtype)
         self.pattern: tuple[np.ndarray, np.ndarray] | None = None
 
-    def __call__(self, U: sp.csr_matrix):
-        U.sort_indices()
+    def _factorize(self, U: sp.csr_matrix) -> None:
         s = self.solver
         s._check_A(U)
         same = self.pattern is not None and (
@@ -56,6 +63,20 @@ class _PardisoSymmetric:
             self.pattern = (U.indptr.copy(), U.indices.copy())
         s.set_phase(22)
         s._call_pardiso(U, dummy)
+
+    def __call__(self, U: sp.csr_matrix):
+        U.sort_indices()
+        try:
+            self._factorize(U)
+        except self._error as exc:
+            if self.mtype != 2 or "-4" not in str(exc):
+                raise
+            self.solver.free_memory(everything=True)
+            self.mtype = -2  # not positive definite: pivoting LDL^T from now on
+            self.solver = self._pypardiso.PyPardisoSolver(mtype=self.mtype)
+            self.pattern = None
+            self._factorize(U)
+        s = self.solver
 
         def solve(b: np.ndarray) -> np.ndarray:
             s.set_phase(33)

@@ -340,3 +340,25 @@ def test_tangent_without_forces_is_the_same_tangent(rng):
     r2, r_abs2, Ke2 = asm.assemble(u, 1.0, forces=False)
     assert r2 is None and r_abs2 is None and r is not None and r_abs is not None
     assert np.array_equal(Ke, Ke2)
+
+
+def test_pardiso_solves_definite_and_indefinite_systems():
+    """The PARDISO wrapper (upper triangle in) against a dense solve: Cholesky for a
+    positive-definite matrix, reused for a second matrix of the same pattern, then the switch
+    to LDL^T once a matrix is indefinite, and a new pattern."""
+    pytest.importorskip("pypardiso")
+    from solver.fem.linear import make_linear_solver
+
+    rng = np.random.default_rng(3)
+    n = 40
+    B = sp.random(n, n, density=0.1, random_state=rng) + sp.eye(n)
+    spd = (B @ B.T + n * sp.eye(n)).tocsr()
+    shift = sp.diags(np.r_[-3.0 * n, np.zeros(n - 1)])  # one negative eigenvalue after this
+    name, factor = make_linear_solver("pardiso")
+    assert getattr(factor, "takes_upper_triangle", False)
+    b = rng.standard_normal(n)
+    for A, mtype in [(spd, 2), (2.0 * spd, 2), ((spd + shift - 2 * n * sp.eye(n)).tocsr(), -2),
+                     (spd, -2), ((spd + sp.eye(n, k=5) + sp.eye(n, k=-5)).tocsr(), -2)]:
+        x = factor(sp.triu(A).tocsr())(b)
+        assert np.allclose(A.toarray() @ x, b, rtol=1e-9, atol=1e-9)
+        assert factor.mtype == mtype
