@@ -20,7 +20,7 @@ from pathlib import Path
 
 ORDER = [None, 0.0, 15.0, 30.0, 45.0, 60.0, 75.0, 90.0]
 COUNTS = ("elements_length", "elements_width", "elements_per_layer")
-DIRECTIONS = {"length": 0, "width": 1, "layers": 2}
+DIRECTIONS = {"length": (0,), "width": (1,), "layers": (2, 6)}  # mesh_key indices refined together
 
 
 def label(angle) -> str:
@@ -33,11 +33,18 @@ def mesh_key(m: dict) -> tuple:
         float(m.get("grading_width") or 0.0),
         float(m.get("grading_thickness") or 0.0),
         m.get("integration") or "reduced",
+        int(m.get("elements_active_layer") or m["elements_per_layer"]),
     )
+
+
+def version(run: dict) -> tuple[int, ...]:
+    return tuple(int(v) for v in run.get("version", "0.2.0").split("."))
 
 
 def mesh_label(key: tuple) -> str:
     text = f"{key[0]} x {key[1]} x {key[2]}"
+    if key[6] != key[2]:
+        text += f"/{key[6]}"  # passive/active elements through the layers
     if key[3]:
         text += " (w)"  # cosine-graded across the width
     if key[4]:
@@ -58,12 +65,16 @@ def main() -> None:
             if "full-integration" in Path(f).name:  # runs of frde 0.1 (3x3x3 everywhere)
                 for r in batch:
                     r["mesh"].setdefault("integration", "full")
+                    r.setdefault("version", "0.1.0")
             runs += batch
     img = Path("docs/img/convergence.png")
     by: dict = {}
     for r in runs:
         if r["status"] == "completed":
-            by.setdefault((r["tip"], r["angle"]), {})[mesh_key(r["mesh"])] = r
+            runs_of_case = by.setdefault((r["tip"], r["angle"]), {})
+            k = mesh_key(r["mesh"])
+            if k not in runs_of_case or version(r) >= version(runs_of_case[k]):
+                runs_of_case[k] = r  # a mesh run again by a newer solver: the newer run
     summary = []
     for tip, qty, unit, scale in (
         ("free", "tip_uz_mm", "mm", 1.0),
@@ -83,20 +94,27 @@ def main() -> None:
                 continue
             base = d[key][qty]
             cells, err = [], 0.0
-            for i in DIRECTIONS.values():
+            for dirs in DIRECTIONS.values():
+                i = dirs[0]
                 down = list(key)
-                down[i] //= 2
-                finer = sorted(
-                    k
-                    for k in d
-                    if k[i] > key[i] and all(k[j] == key[j] for j in range(len(key)) if j != i)
-                )
+                for j in dirs:
+                    down[j] //= 2
+
+                def refines(k, dirs=dirs, i=i, key=key):
+                    ratio = k[i] / key[i]
+                    return (
+                        ratio > 1
+                        and all(k[j] == ratio * key[j] for j in dirs)
+                        and all(k[j] == key[j] for j in range(len(key)) if j not in dirs)
+                    )
+
+                finer = sorted(k for k in d if refines(k))
                 if finer:
                     twice = [k for k in finer if k[i] == 2 * key[i]]
                     k = twice[0] if twice else min(finer, key=lambda k: k[i])
                     rel = d[k][qty] / base - 1.0
                     how = f"{k[i] / key[i]:.3g}x"
-                elif key[i] % 2 == 0 and tuple(down) in d:
+                elif all(key[j] % 2 == 0 for j in dirs) and tuple(down) in d:
                     rel, how = base / d[tuple(down)][qty] - 1.0, "from 1/2"
                 else:
                     cells.append("-")

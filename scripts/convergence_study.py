@@ -30,6 +30,8 @@ def meshes(default: dict, layers: bool) -> dict[str, dict]:
     }
     if layers:
         out["2x layers"] = {**d, "elements_per_layer": 2 * d["elements_per_layer"]}
+        if d.get("elements_active_layer"):
+            out["2x layers"]["elements_active_layer"] = 2 * d["elements_active_layer"]
     return out
 
 
@@ -50,6 +52,7 @@ def run_one(job: tuple[str, float | None, str, dict, float]) -> dict:
         "angle": angle,
         "tip": tip,
         "mesh": mesh,
+        "version": r["provenance"]["version"],
         "status": r["status"],
         "message": r["message"],
         "dofs": r["provenance"]["dofs"],
@@ -102,7 +105,7 @@ def main() -> None:
         }
         for kv in more[0].split(",") if more else []:
             k, v = kv.split("=")
-            mesh[k] = v if k == "integration" else float(v)
+            mesh[k] = v if k == "integration" else int(v) if k.startswith("elements") else float(v)
         jobs.append(
             (
                 f"{nl} x {nw} x {npl}" + (f" {more[0]}" if more else ""),

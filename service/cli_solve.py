@@ -82,7 +82,9 @@ def run(args: argparse.Namespace) -> int:
         m = case.mesh
         print(
             f"frde solve {args.case}: {case.problem}, mesh {m.elements_length} x "
-            f"{m.elements_width} x {m.elements_per_layer} (order {m.order})",
+            f"{m.elements_width} x {m.elements_per_layer}"
+            + (f" (active layer {m.elements_active_layer})" if m.elements_active_layer else "")
+            + f" (order {m.order})",
             file=sys.stderr,
         )
     result = solve_case(case, fields_path=args.h5, progress=_progress_printer(args.quiet))

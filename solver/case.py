@@ -80,6 +80,12 @@ class MeshSpec(_Spec):
     elements_length: int = Field(..., ge=1, le=2000)
     elements_width: int = Field(..., ge=1, le=200)
     elements_per_layer: int = Field(..., ge=1, le=50)
+    elements_active_layer: int | None = Field(
+        None,
+        ge=1,
+        le=50,
+        description="bilayer: elements through the active layer (absent: elements_per_layer)",
+    )
     order: Literal[2, 27] = 2
     grading: float = Field(1.0, ge=0.0, le=1.0, description="0 uniform .. 1 cosine along X")
     grading_width: float = Field(
@@ -102,6 +108,11 @@ class MeshSpec(_Spec):
                 "with spurious zero-energy modes; use 'full'"
             )
         return self
+
+    @property
+    def active_layer_elements(self) -> int:
+        """Elements through a bilayer's active layer."""
+        return self.elements_active_layer or self.elements_per_layer
 
     def quadrature_order(self, default: str = "full") -> int:
         """Gauss points per direction: 2 for reduced hex20, else 3. ``default`` is the
@@ -172,6 +183,11 @@ class _SingleLayerCase(_Spec):
     @model_validator(mode="after")
     def _reduced_needs_elements_through_thickness(self):
         m = self.mesh
+        if m is not None and m.elements_active_layer is not None:
+            raise ValueError(
+                "mesh.elements_active_layer is for the bilayer only; this strip has one layer: "
+                "use mesh.elements_per_layer"
+            )
         if m is not None and m.integration == "reduced" and m.elements_per_layer < 4:
             raise ValueError(
                 "mesh.integration 'reduced' needs mesh.elements_per_layer >= 4 here (the "

@@ -121,7 +121,7 @@ def _estimated_cost(case) -> int:
         m = _solver_run().resolve_case(case).mesh
     except (ValueError, TypeError):  # an invalid case fails quickly anyway
         return 0
-    return m.elements_length * m.elements_width * m.elements_per_layer
+    return m.elements_length * m.elements_width * (m.elements_per_layer + m.active_layer_elements)
 
 
 @contextlib.contextmanager

@@ -38,19 +38,26 @@ def default_mesh(case: BilayerCase) -> MeshSpec:
     integration (the fibres along the strip switch off inside the active layer, and two
     Gauss points per element through a layer resolve that switch too slowly); 7.5-22.5 deg
     30 x 12 x 3 and 22.5-37.5 deg 30 x 8 x 1, both cosine-graded across the width (the strip
-    curves across its width); else (and without fibres) 30 x 4 x 1. Blocked tip: graded
-    across the width 64 x 12 x 3 from 7.5 to 22.5 deg and 96 x 8 x 3 elsewhere below 37.5 deg,
-    else 96 x 4 x 3 (the blocking force needs resolution at the held face, along the length
-    and through the layers).
+    curves across its width); else (and without fibres) 30 x 4 x 1. Blocked tip: below 7.5 deg
+    48 x 16 x 2 with 6 elements through the active layer, graded across the width and through
+    each layer (the held face flattens the strip's curl across its width: the blocking force
+    is a small difference of large reactions at the edges and the middle, and the fibre switch
+    runs through the active layer); graded across the width 64 x 12 x 3 from 7.5 to 22.5 deg
+    and 96 x 8 x 3 from 22.5 to 37.5 deg; else 96 x 4 x 3 (the blocking force needs
+    resolution at the held face, along the length and through the layers).
     """
     angle = case.active.fiber_angle_deg
     counts, grading_width, integration = (30, 4, 1), 0.0, None
+    active, grading_thickness = None, 0.0
     blocked = case.loading.tip == "blocked"
     if angle is None or angle >= 37.5:
         counts = (96, 4, 3) if blocked else (30, 4, 1)
     elif blocked:
-        counts = (64, 12, 3) if 7.5 <= angle < 22.5 else (96, 8, 3)
         grading_width = 1.0
+        if angle < 7.5:
+            counts, active, grading_thickness = (48, 16, 2), 6, 1.0
+        else:
+            counts = (64, 12, 3) if angle < 22.5 else (96, 8, 3)
     elif angle >= 22.5:
         counts, grading_width = (30, 8, 1), 1.0
     elif angle >= 7.5:
@@ -60,7 +67,9 @@ def default_mesh(case: BilayerCase) -> MeshSpec:
     return DEFAULT_MESH.model_copy(
         update=dict(
             zip(("elements_length", "elements_width", "elements_per_layer"), counts, strict=True),
+            elements_active_layer=active,
             grading_width=grading_width,
+            grading_thickness=grading_thickness,
             integration=integration,
         )
     )
@@ -83,7 +92,7 @@ def build(case: BilayerCase, symmetric: bool | None = None) -> ProblemSetup:
     mesh = box_mesh(
         L,
         width,
-        [("passive", tp, n), ("active", ta, n)],
+        [("passive", tp, n), ("active", ta, ms.active_layer_elements)],
         ms.elements_length,
         ny,
         ms.order,

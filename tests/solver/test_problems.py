@@ -237,3 +237,35 @@ def test_grading_through_the_layers_and_across_the_width():
     assert np.allclose(z[::2], corners)  # every other z is an element boundary (hex20)
     y = np.unique(np.round(mesh.points[:, 1], 12))
     assert np.allclose(y[::2], graded_coordinates(10.0, 4, 1.0)[:3])
+
+
+def test_active_layer_element_count():
+    """elements_active_layer sets the elements through the active layer alone (the passive
+    layer keeps elements_per_layer); the one-layer problems refuse it, naming the field."""
+    from solver.fem.mesh import graded_coordinates
+
+    mesh_spec = {"elements_length": 4, "elements_width": 2, "elements_per_layer": 2,
+                 "elements_active_layer": 5, "grading_thickness": 1.0}
+    case = parse_case({"mesh": mesh_spec})
+    mesh = bilayer.build(case).mesh
+    z = np.unique(np.round(mesh.points[:, 2], 12))
+    corners = np.concatenate(
+        [graded_coordinates(0.25, 2, 1.0), 0.25 + graded_coordinates(0.25, 5, 1.0)[1:]]
+    )
+    assert np.allclose(z[::2], corners)
+    n_elements = len(mesh.regions["active"]), len(mesh.regions["passive"])
+    assert n_elements[0] == 5 * n_elements[1] // 2
+    # absent: the active layer has elements_per_layer, as before
+    plain = parse_case({"mesh": {**mesh_spec, "elements_active_layer": None}})
+    assert plain.mesh.active_layer_elements == 2
+    for problem in ("pure_shear", "tensile"):
+        with pytest.raises(CaseError, match="elements_active_layer"):
+            parse_case({"problem": problem, "mesh": {**mesh_spec, "elements_per_layer": 4}})
+
+
+def test_blocked_zero_degree_default_refines_the_active_layer():
+    """The default for a blocked tip with fibres along the strip (docs/convergence.md): more
+    elements through the active layer than the passive one, graded both ways."""
+    m = resolve_case({"active": {"fiber_angle_deg": 0.0}, "loading": {"tip": "blocked"}}).mesh
+    assert m.active_layer_elements > m.elements_per_layer
+    assert m.grading_width == 1.0 and m.grading_thickness == 1.0
