@@ -47,8 +47,22 @@ class _PardisoSymmetric:
         self._pypardiso = pypardiso
         self._error = PyPardisoError
         self.mtype = 2
-        self.solver = pypardiso.PyPardisoSolver(mtype=self.mtype)
+        self.solver = self._new_solver()
         self.pattern: tuple[np.ndarray, np.ndarray] | None = None
+
+    def _new_solver(self):
+        """A PARDISO handle for ``self.mtype`` with explicit settings: METIS ordering, no
+        iterative refinement unless pivots were perturbed (MKL's default of two refinement
+        steps per solve cost 2.4x the back-substitution at 43k DOFs and barely changed the
+        residual; Newton recomputes the residual itself), Bunch-Kaufman pivoting and 1e-8
+        pivot perturbation for the indefinite type."""
+        s = self._pypardiso.PyPardisoSolver(mtype=self.mtype)
+        s.iparm[0] = 1  # these settings, not all defaults
+        s.iparm[1] = 2  # METIS nested dissection
+        s.iparm[7] = 0  # refinement only after perturbed pivots (then 2 steps)
+        s.iparm[9] = 8  # pivot perturbation 1e-8 (symmetric indefinite)
+        s.iparm[20] = 1  # Bunch-Kaufman 1x1 and 2x2 pivots (symmetric indefinite)
+        return s
 
     def _factorize(self, U: sp.csr_matrix) -> None:
         s = self.solver
@@ -73,7 +87,7 @@ class _PardisoSymmetric:
                 raise
             self.solver.free_memory(everything=True)
             self.mtype = -2  # not positive definite: pivoting LDL^T from now on
-            self.solver = self._pypardiso.PyPardisoSolver(mtype=self.mtype)
+            self.solver = self._new_solver()
             self.pattern = None
             self._factorize(U)
         s = self.solver
