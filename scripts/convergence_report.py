@@ -128,11 +128,14 @@ def main() -> None:
             )
             summary.append((tip, a, err))
         print(f"\n### {title} at 4 kV ({unit}): every run\n")
-        print("| case | mesh | DOFs | value |")
-        print("|---|---|---|---|")
+        print("| case | mesh | DOFs | value | frde |")
+        print("|---|---|---|---|---|")
         for a in ORDER:
             for key, r in sorted(by.get((tip, a), {}).items(), key=lambda kv: kv[1]["dofs"]):
-                print(f"| {label(a)} | {mesh_label(key)} | {r['dofs']} | {scale * r[qty]:.5g} |")
+                print(
+                    f"| {label(a)} | {mesh_label(key)} | {r['dofs']} | {scale * r[qty]:.5g} "
+                    f"| {r.get('version', '0.2.0')} |"
+                )
     try:
         import matplotlib
 
