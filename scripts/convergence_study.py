@@ -106,9 +106,14 @@ def main() -> None:
         for kv in more[0].split(",") if more else []:
             k, v = kv.split("=")
             mesh[k] = v if k == "integration" else int(v) if k.startswith("elements") else float(v)
+        # the default's own fields stay unless overridden (e.g. elements_active_layer): the name
+        # shows the active-layer count whenever the mesh has one
+        active = mesh.get("elements_active_layer")
         jobs.append(
             (
-                f"{nl} x {nw} x {npl}" + (f" {more[0]}" if more else ""),
+                f"{nl} x {nw} x {npl}"
+                + (f"/{active}" if active else "")
+                + (f" {more[0]}" if more else ""),
                 angle,
                 tip,
                 mesh,

@@ -46,7 +46,7 @@ def mesh_cost(case: BaseModel) -> tuple[int, int] | None:
     if m is None:
         return None
     nx, ny = m.elements_length, m.elements_width
-    nz = m.elements_per_layer + (m.active_layer_elements if case.problem == "bilayer" else 0)
+    nz = m.elements_through_thickness(case.problem)
     if m.order == 27:
         nodes = (2 * nx + 1) * (2 * ny + 1) * (2 * nz + 1)
     else:  # 20-node serendipity: corners plus one node per edge

@@ -116,12 +116,15 @@ def solve_task(case_data: dict[str, Any], case_key: str, out_dir: str, fields: b
 
 def _estimated_cost(case) -> int:
     """Elements of the case's (default) mesh: the sweep starts the largest cases first, so
-    that the longest solve does not start last and leave the other workers idle."""
-    try:
-        m = _solver_run().resolve_case(case).mesh
-    except (ValueError, TypeError):  # an invalid case fails quickly anyway
-        return 0
-    return m.elements_length * m.elements_width * (m.elements_per_layer + m.active_layer_elements)
+    that the longest solve does not start last and leave the other workers idle. The cases
+    of a plan are resolved already (their mesh filled in); others are resolved here."""
+    m = getattr(case, "mesh", None)
+    if m is None:
+        try:
+            m = _solver_run().resolve_case(case).mesh
+        except (ValueError, TypeError):  # an invalid case fails quickly anyway
+            return 0
+    return m.elements_length * m.elements_width * m.elements_through_thickness(case.problem)
 
 
 @contextlib.contextmanager

@@ -255,6 +255,8 @@ def test_active_layer_element_count():
     assert np.allclose(z[::2], corners)
     n_elements = len(mesh.regions["active"]), len(mesh.regions["passive"])
     assert n_elements[0] == 5 * n_elements[1] // 2
+    assert case.mesh.elements_through_thickness("bilayer") == 7
+    assert case.mesh.elements_through_thickness("tensile") == 2
     # absent: the active layer has elements_per_layer, as before
     plain = parse_case({"mesh": {**mesh_spec, "elements_active_layer": None}})
     assert plain.mesh.active_layer_elements == 2
