@@ -1,13 +1,14 @@
-"""frde against FElupe on BENCHMARKS B3a (no fibres, 0-4 kV), both timed as whole processes.
+"""frde against FElupe on B3a (docs/benchmarks.md: no fibres, 0-4 kV), timed as whole processes.
 
-It installs nothing. Make the peer's venv first (see ../shared/peers/README.md):
+It installs nothing and ships no peer code: bring a FElupe script of the same problem (it must
+print its tip u_z the way the original peer script does). Make the peer's venv first:
 
     python3 -m venv .venv-felupe && .venv-felupe/bin/pip install felupe==11.3.0 tensortrax==0.29.0
 
 then
 
     python benchmarks/compare_felupe.py --peer-python .venv-felupe/bin/python \\
-        --peer-script ../shared/peers/felupe_bilayer.py
+        --peer-script PATH/TO/felupe_bilayer.py
 
 The peer runs at its cheapest setting within 1 % of its own converged u_z(4 kV) (hex20,
 50 x 2 x 1, 32 increments, SuperLU); frde runs `frde solve` on the same case with its default

@@ -2,7 +2,7 @@
 
     python benchmarks/solver_work.py
 
-1. BENCHMARKS B3a (no fibres, eps_r 3.23, 0-4 kV in 4 reports, default mesh) with three
+1. B3a (docs/benchmarks.md) (no fibres, eps_r 3.23, 0-4 kV in 4 reports, default mesh) with three
    Newton settings: pure Newton (no chord steps, predictor through 3 points in lam), chord
    steps (up to 3 per tangent, each kept if it halves the residual) with the same predictor,
    and the default (chord steps and the predictor in lam**2 through 4 points). Prints

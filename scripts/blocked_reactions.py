@@ -1,5 +1,5 @@
 """Where the blocking force comes from: the Z reactions on the held tip face of the bilayer
-(BENCHMARKS B3b), summed over each line of nodes across the width and through the
+(B3b in docs/benchmarks.md), summed over each line of nodes across the width and through the
 thickness, at 4 kV on a case's default mesh (half model: Y from the free edge to mid-width).
 
     python scripts/blocked_reactions.py [ANGLE_DEG] > docs/convergence/blocked-reactions-0deg.txt

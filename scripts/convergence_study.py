@@ -1,4 +1,4 @@
-"""Mesh convergence of the bilayer actuator (BENCHMARKS B3) at 4 kV, per fibre angle.
+"""Mesh convergence of the bilayer actuator (B3 in docs/benchmarks.md) at 4 kV, per fibre angle.
 
 For every paper case (no fibres, 0 ... 90 deg; free tip deflection and blocking force) the
 case is solved on its default mesh and on meshes refined 2x in each direction separately

@@ -192,6 +192,9 @@ def serve(args: argparse.Namespace) -> int:
     settings = _settings(args, token=token)
     if not 0 < args.port < 65536:
         raise ValueError("--port must be in 1..65535")
+    from service.paths import writable_dir
+
+    writable_dir(settings.data, "--data (or FRDE_DATA)")  # refused now, not at the first job
     pool = _pool(settings, args.workers, args.dask, _default_workers())
     logs.configure(args.verbose)
     store = Store(settings.db_path)
@@ -200,7 +203,7 @@ def serve(args: argparse.Namespace) -> int:
     auth = "bearer token required" if settings.token else "no token"
     where = f"on the Dask cluster at {args.dask}" if args.dask else "local"
     log.info("frde serve on http://%s:%d (%d workers, %s, data %s, %s)", args.host, args.port,
-             pool.n, where, settings.data.resolve(), auth)  # fmt: skip
+             pool.n, where, settings.data, auth)  # fmt: skip
     try:
         config = uvicorn.Config(
             app, host=args.host, port=args.port, log_level="warning", access_log=False

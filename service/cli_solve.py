@@ -74,10 +74,16 @@ def _table(result: dict) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    from service.paths import writable_file
     from solver.case import load_case
     from solver.run import resolve_case, solve_case
 
     case = resolve_case(load_case(args.case))
+    # every output is checked (and its folder made) before the solve, never after it
+    if args.json_out is not None:
+        args.json_out = writable_file(args.json_out, "--json")
+    if args.h5 is not None:
+        args.h5 = writable_file(args.h5, "--h5")
     if not args.quiet:
         m = case.mesh
         print(

@@ -122,9 +122,10 @@ def run(args: argparse.Namespace) -> int:
             print(f"{i:4d}  {c.label}")
         return 0
 
+    from service.paths import writable_dir
     from studies.sweep import SolverUnavailable, run_study
 
-    out = Path(args.out) if args.out else Path("frde-out") / study.name
+    out = writable_dir(args.out or Path("frde-out") / study.name, "--out")
     workers = args.workers or os.cpu_count() or 1
     progress = None if args.quiet else TextProgress()
     try:

@@ -85,7 +85,8 @@ def _child(target: str, case, fields_path, conn, memory_mb: int | None, parent: 
     if os.getppid() != parent:  # the parent died before prctl took effect
         os._exit(1)
     if fields_path:  # relative writes (meshio's XDMF writer puts its .h5 in the cwd) stay private
-        os.chdir(os.path.dirname(os.path.abspath(fields_path)))
+        fields_path = os.path.abspath(fields_path)  # before the chdir, never re-joined after it
+        os.chdir(os.path.dirname(fields_path))
     if memory_mb:
         import resource
 

@@ -10,6 +10,8 @@ import os
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 
+from service.paths import absolute
+
 
 def _env(name: str, default, cast):
     raw = os.environ.get(name)
@@ -49,7 +51,8 @@ class Settings:
     limits: Limits = field(default_factory=Limits)
 
     def __post_init__(self):
-        object.__setattr__(self, "data", Path(self.data))
+        # absolute once, here: workers and solver children change directory
+        object.__setattr__(self, "data", absolute(self.data))
 
     @property
     def db_path(self) -> Path:

@@ -4,8 +4,8 @@
 - ``uniaxial_eq47``: the paper's closed form Eq. 47 (incompressible, lateral stretches 1/sqrt(l)).
 - ``pull_in``: the equal-biaxial free film with a nominal field through its thickness (voltage
   controlled) and the maximum of its field-stretch curve (Zhao & Suo 2007).
-- ``pure_shear``: the homogeneous VHB pure-shear actuator of BENCHMARKS B1c (pre-stretch, dead
-  load, then voltage at fixed load), with detection of the limit point.
+- ``pure_shear``: the homogeneous VHB pure-shear actuator (B1c, docs/benchmarks.md;
+  pre-stretch, dead load, then voltage at fixed load), with detection of the limit point.
 
 Units: MPa, V, mm. Every state is computed from the material's own ``pk2_and_tangent``
 (the law is not re-derived here).
@@ -329,7 +329,7 @@ def pure_shear(
     increments: int = 20,
     min_step_V: float | None = None,
 ) -> PureShearResult:
-    """Homogeneous version of the VHB pure-shear strip (BENCHMARKS B1c).
+    """Homogeneous version of the VHB pure-shear strip (B1c of docs/benchmarks.md).
 
     F = diag(lh, lv, lt): lh fixed; at V = 0, lv = ``prestretch_vertical`` gives the dead load
     P1 = P22 (thickness stress free, sigma33 = 0). Then the voltage V rises (nominal field

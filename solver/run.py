@@ -1,6 +1,6 @@
 """Run one case end to end: validate, build the problem, solve, report, write fields.
 
-``solve_case`` returns the result JSON of the public contract (DESIGN.md 1.3)::
+``solve_case`` returns the result JSON of the public contract (docs/output.md)::
 
     {"status": "completed" | "limit_point" | "failed", "message": str, "case": {...},
      "steps": [{...per reported load level...}], "provenance": {...}}
@@ -161,4 +161,19 @@ def _write_fields(path: Path, assembler: Assembler, kept, history, result) -> No
             "status": result["status"],
         },
         newton_history=history,
+        xdmf_time=xdmf_time(step_values),
     )
+
+
+# the step value a viewer's time slider shows, in this order of preference: the load itself
+XDMF_TIME_KEYS = ("voltage_V", "stretch", "load_factor")
+
+
+def xdmf_time(step_values: dict[str, np.ndarray]) -> str | None:
+    """The first of ``XDMF_TIME_KEYS`` that rises strictly over the reported steps (a time
+    axis must), else None (the step index)."""
+    for key in XDMF_TIME_KEYS:
+        v = step_values.get(key)
+        if v is not None and len(v) and np.all(np.isfinite(v)) and np.all(np.diff(v) > 0):
+            return key
+    return None

@@ -62,12 +62,28 @@ def _varying(outcomes: list[CaseOutcome]) -> dict[str, str]:
     return out
 
 
+# The unloaded state of every case, a point of its curve that the solver does not report as a
+# step (it starts from it): (x key, y key) -> (x, y) there.
+AT_REST = {
+    ("voltage_V", "tip_ux_mm"): (0.0, 0.0),
+    ("voltage_V", "tip_uz_mm"): (0.0, 0.0),
+    ("voltage_V", "blocking_force_N"): (0.0, 0.0),
+    ("stretch", "nominal_stress_MPa"): (1.0, 0.0),
+    ("stretch", "force_N"): (1.0, 0.0),
+}
+
+
 def _series(o: CaseOutcome, x: str, y: str, scale: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """The (x, y * scale) points of a case's steps, from its unloaded state when it has one."""
     steps = [s for s in (o.result or {}).get("steps", []) if s.get(x) is not None]
     steps = [s for s in steps if s.get(y) is not None]
-    xs = np.array([float(s[x]) for s in steps])
-    ys = np.array([float(s[y]) * scale for s in steps])
-    return xs, ys
+    xs = [float(s[x]) for s in steps]
+    ys = [float(s[y]) * scale for s in steps]
+    rest = AT_REST.get((x, y))
+    if rest is not None and xs and xs[0] != rest[0]:
+        xs.insert(0, rest[0])
+        ys.insert(0, rest[1] * scale)
+    return np.array(xs), np.array(ys)
 
 
 def _sorted_by_angle(outcomes: list[CaseOutcome]) -> list[CaseOutcome]:

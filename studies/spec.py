@@ -1,4 +1,4 @@
-"""Study files: a base case, axes to sweep by dotted path, and extra cases (DESIGN.md 1.4).
+"""Study files: a base case, axes to sweep by dotted path, and extra cases (docs/studies.md).
 
 A study file (TOML)::
 
@@ -6,7 +6,7 @@ A study file (TOML)::
     description = "..."                  # optional
     mode = "grid"                        # "grid" (every combination, the default) | "zip"
 
-    [base]                               # a case (DESIGN.md 1.3); problem defaults to "bilayer"
+    [base]                               # a case as for `frde solve` (problem: "bilayer")
     loading = {voltage_V = 4000.0, increments = 4, tip = "free"}
 
     [sweep]                              # axes: a dotted path into the case -> a list of values

@@ -1,6 +1,6 @@
 """Results of a study, stored per case hash under an output directory.
 
-``<out>/cases/<hash>.json`` is the result JSON of the contract (DESIGN.md 1.3) plus the case
+``<out>/cases/<hash>.json`` is the result JSON of the contract (docs/output.md) plus the case
 hash; ``<out>/cases/<hash>.h5`` (and any companion such as ``<hash>.xdmf``) the fields. Every
 file is written under a temporary name in the same directory and renamed into place, so a
 reader (or a resumed sweep) sees a whole result or none. The JSON is renamed last: its presence

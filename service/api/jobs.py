@@ -128,7 +128,7 @@ def _not_finished(job: Job, what: str) -> Problem:
 _CASE_BODY = {
     "requestBody": {
         "required": True,
-        "description": "a case (DESIGN 1.3) as JSON; `problem` defaults to bilayer",
+        "description": "a case file as JSON; `problem` defaults to bilayer",
         "content": {"application/json": {"schema": {"$ref": "#/components/schemas/Case"}}},
     }
 }
@@ -182,7 +182,7 @@ def get_job(job_id: str, store: StoreDep):
 @router.get(
     "/{job_id}/result",
     responses={
-        200: {"description": "the result JSON of `frde solve` (DESIGN 1.3)"},
+        200: {"description": "the result JSON of `frde solve`"},
         **responses(404, 409),
     },
     summary="The result of a finished job",

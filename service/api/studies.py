@@ -139,7 +139,7 @@ def _get_or_404(store: Store, study_id: str) -> Study:
     openapi_extra={
         "requestBody": {
             "required": True,
-            "description": "a study (DESIGN 1.4) as JSON: name, base, sweep, extra",
+            "description": "a study file as JSON: name, base, sweep, extra",
             "content": {"application/json": {"schema": {"type": "object"}}},
         }
     },

@@ -120,6 +120,9 @@ def make_linear_solver(name: str | None = None) -> tuple[str, Factor]:
         return name, _scipy_factor()
     if name == "pardiso":
         if "pardiso" not in available():
-            raise ValueError("linear solver 'pardiso' needs pypardiso: pip install 'frde[fast]'")
+            raise ValueError(
+                "linear solver 'pardiso' needs pypardiso (a dependency of frde on x86-64 "
+                "Linux and Windows; elsewhere try pip install pypardiso)"
+            )
         return name, _PardisoSymmetric()
     raise ValueError(f"linear solver must be 'auto', 'scipy' or 'pardiso', got {name!r}")

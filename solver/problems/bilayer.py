@@ -1,4 +1,4 @@
-"""Bilayer bending actuator (BENCHMARKS B3, paper Sec. 5).
+"""Bilayer bending actuator (B3 in docs/benchmarks.md, paper Sec. 5).
 
 Passive layer 0 <= Z <= t_p, active (electroded) layer t_p <= Z <= t_p + t_a, both L x W.
 The face X = 0 is clamped; the nominal field E = (0, 0, V / t_a) acts in the active layer and
@@ -134,7 +134,9 @@ def build(case: BilayerCase, symmetric: bool | None = None) -> ProblemSetup:
         }
         if blocked:
             out["blocking_force_N"] = abs(factor * reaction(rep, tip_face, 2))
-        out["clamp_force_z_N"] = factor * reaction(rep, clamp, 2)
+            # the clamp's Z reaction: it balances the tip's (a check of equilibrium); with a
+            # free tip it is zero to round-off and not reported
+            out["clamp_force_z_N"] = factor * reaction(rep, clamp, 2)
         return out
 
     prov = {

@@ -1,4 +1,4 @@
-"""VHB 4905 pure-shear strip between rigid clamps (BENCHMARKS B2, paper Sec. 4.2).
+"""VHB 4905 pure-shear strip between rigid clamps (B2 in docs/benchmarks.md, paper Sec. 4.2).
 
 Strip W (X) x H (Y) x T (Z), both faces electroded: E = (0, 0, V / T). The clamps on the long
 faces Y = 0 and Y = H hold x = lambda_h X and u_z = 0; the top clamp has u_y = 0 and the bottom

@@ -1,4 +1,4 @@
-"""Tensile test of a fibre-reinforced strip (BENCHMARKS B4, paper Sec. 4.1).
+"""Tensile test of a fibre-reinforced strip (B4 in docs/benchmarks.md, paper Sec. 4.1).
 
 Strip L (X) x W (Y) x T (Z) with fibres at +-theta in the X-Y plane; both ends clamped
 (X = 0 fixed, X = L moved by (stretch - 1) L with u_y = u_z = 0). Steps report the gauge

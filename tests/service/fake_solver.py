@@ -1,7 +1,7 @@
 """A stand-in for ``solver.run.solve_case`` in the worker-lifecycle tests (tests only).
 
 It follows the same signature and contract: progress per step, HDF5 fields written
-temp-then-rename, the result JSON of DESIGN 1.3. The case's ``_fake`` table says how to behave:
+temp-then-rename, the result JSON of `frde solve`. The case's ``_fake`` table says how to behave:
 ``steps``, ``sleep`` (s per step), ``status`` (the result status), ``raise`` (a message),
 ``crash`` (exit the process without a result), ``alloc_mb`` (allocate that much),
 ``pidfile`` (where to write its pid).

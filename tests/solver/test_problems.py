@@ -29,8 +29,8 @@ def test_bilayer_free_bends_towards_the_passive_side_monotonically():
     uz = [s["tip_uz_mm"] for s in r["steps"]]
     assert [s["voltage_V"] for s in r["steps"]] == pytest.approx([2000 / 3, 4000 / 3, 2000])
     assert all(u < 0 for u in uz) and uz[0] > uz[1] > uz[2]  # deeper with the voltage
-    # no external force: the clamp carries no net Z force
-    assert all(abs(s["clamp_force_z_N"]) < 1e-9 for s in r["steps"])
+    # no external force, so no net clamp force either: it is round-off and not reported
+    assert all("clamp_force_z_N" not in s for s in r["steps"])
     prov = r["provenance"]
     assert prov["dofs"] > 0 and "half model" in prov["symmetry"] and prov["version"]
 
@@ -271,3 +271,18 @@ def test_blocked_zero_degree_default_refines_the_active_layer():
     m = resolve_case({"active": {"fiber_angle_deg": 0.0}, "loading": {"tip": "blocked"}}).mesh
     assert m.active_layer_elements > m.elements_per_layer
     assert m.grading_width == 1.0 and m.grading_thickness == 1.0
+
+
+def test_xdmf_time_is_the_voltage_of_each_step(tmp_path):
+    """ParaView's time slider shows the load (V), not the load fraction."""
+    import xml.etree.ElementTree as ET
+
+    from solver.run import xdmf_time
+
+    r = solve_case(bilayer_case(inc=2), fields_path=tmp_path / "f.h5")
+    times = [float(t.get("Value")) for t in ET.parse(tmp_path / "f.xdmf").iter("Time")]
+    assert times == pytest.approx([s["voltage_V"] for s in r["steps"]])
+    assert xdmf_time({"voltage_V": np.array([0.0, 0.0]), "stretch": np.array([1.1, 1.2])}) == (
+        "stretch"
+    )
+    assert xdmf_time({"voltage_V": np.array([2.0, 1.0])}) is None

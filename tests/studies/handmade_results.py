@@ -1,7 +1,7 @@
 """Helpers for the studies tests.
 
 ``handmade_outcome`` builds CaseOutcome objects around result dicts written BY HAND: they are
-test data for the table and plot code, shaped like the result contract (DESIGN.md 1.3), not
+test data for the table and plot code, shaped like the result contract (docs/output.md), not
 solver output. Tests that need real results run the solver (test_sweep_e2e.py).
 """
 

@@ -161,3 +161,24 @@ def test_tensile_plot_draws_the_homogeneous_overlays_when_available(tmp_path, mo
 )
 def test_angle_labels(angle, text):
     assert angle_label(angle) == text
+
+
+def test_curves_start_from_the_unloaded_state():
+    """Every bilayer curve starts at 0 V, 0 mm / 0 N (a state the solver starts from and does
+    not report as a step); tensile curves at stretch 1, stress 0; pure shear reports its own
+    0 V step and gets nothing added."""
+    from studies.plots import _series
+
+    for tip, key in (("free", "tip_uz_mm"), ("blocked", "blocking_force_N")):
+        o = bilayer_outcomes(tip, (90.0,), n=2)[0]
+        xs, ys = _series(o, "voltage_V", key)
+        steps = o.result["steps"]
+        assert xs.tolist() == [0.0] + [s["voltage_V"] for s in steps]
+        assert ys.tolist() == [0.0] + [s[key] for s in steps]
+    shear = handmade_outcome(
+        "vhb", {"problem": "pure_shear"},
+        [{"voltage_V": 0.0, "stretch_vertical": 2.36}, {"voltage_V": 1e3, "stretch_vertical": 2.4}],
+    )  # fmt: skip
+    assert _series(shear, "voltage_V", "stretch_vertical")[0].tolist() == [0.0, 1e3]
+    empty = handmade_outcome("none", {}, [])
+    assert len(_series(empty, "voltage_V", "tip_uz_mm")[0]) == 0
