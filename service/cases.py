@@ -43,7 +43,7 @@ def resolve(case: BaseModel) -> BaseModel:
 def mesh_cost(case: BaseModel) -> tuple[int, int] | None:
     """(elements, DOFs) of the structured hexahedral mesh the case asks for; None: no mesh."""
     m = getattr(case, "mesh", None)
-    if m is None:
+    if m is None or case.problem == "mesh":  # a mesh file: its size is checked on reading
         return None
     nx, ny = m.elements_length, m.elements_width
     nz = m.elements_through_thickness(case.problem)

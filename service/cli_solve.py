@@ -84,7 +84,9 @@ def run(args: argparse.Namespace) -> int:
         args.json_out = writable_file(args.json_out, "--json")
     if args.h5 is not None:
         args.h5 = writable_file(args.h5, "--h5")
-    if not args.quiet:
+    if not args.quiet and case.problem == "mesh":
+        print(f"frde solve {args.case}: mesh {case.geometry.mesh_file}", file=sys.stderr)
+    elif not args.quiet:
         m = case.mesh
         print(
             f"frde solve {args.case}: {case.problem}, mesh {m.elements_length} x "

@@ -237,9 +237,150 @@ class TensileCase(_SingleLayerCase):
     solver: SolverSpec = SolverSpec()
 
 
-Case = Annotated[BilayerCase | PureShearCase | TensileCase, Field(discriminator="problem")]
+# --- problem = "mesh": any actuator from a mesh file --------------------------------------
+
+Axis = Literal["x", "y", "z"]
+Vector3 = tuple[float, float, float]
+NAME_PATTERN = r"^[A-Za-z_][A-Za-z0-9_]*$"
+
+
+class MeshGeometry(_Spec):
+    """Where the mesh comes from: a mesh file (relative paths are relative to the case file)."""
+
+    mesh_file: str | None = Field(
+        None, description="gmsh .msh (2.2/4.1) or any meshio volume mesh with named groups"
+    )
+    mesh_sha256: str | None = Field(
+        None, description="filled in by frde: the content hash of the mesh file (case hashes)"
+    )
+
+    @model_validator(mode="after")
+    def _one_source(self) -> MeshGeometry:
+        if not self.mesh_file:
+            raise ValueError("geometry.mesh_file is required for problem 'mesh'")
+        return self
+
+
+class RegionSpec(MaterialSpec):
+    """The material of one volume group, its fibre frame and (nominal-field model) its field."""
+
+    def build(self):
+        """The FiberDE law of this region, its fibre frame included."""
+        from dataclasses import replace
+
+        return replace(
+            super().build(),
+            fiber_reference_axis=tuple(map(float, self.fiber_reference_axis)),
+            fiber_plane_normal=tuple(map(float, self.fiber_plane_normal)),
+        )
+
+    fiber_reference_axis: Vector3 = Field(
+        (1.0, 0.0, 0.0), description="the fibres lie at +-angle from this axis"
+    )
+    fiber_plane_normal: Vector3 = Field(
+        (0.0, 0.0, 1.0), description="...in the plane normal to this vector"
+    )
+    electrode_gap_mm: float | None = Field(
+        None, gt=0.0, le=1e4, description="electroded: the field is voltage / gap (V/mm)"
+    )
+    field_direction: Vector3 = Field((0.0, 0.0, 1.0), description="direction of that field")
+
+    @model_validator(mode="after")
+    def _frame(self) -> RegionSpec:
+        import numpy as np
+
+        a, n = np.asarray(self.fiber_reference_axis), np.asarray(self.fiber_plane_normal)
+        if np.linalg.norm(a) < 1e-12 or np.linalg.norm(n) < 1e-12:
+            raise ValueError("fiber_reference_axis and fiber_plane_normal must be nonzero")
+        if np.linalg.norm(np.cross(a, n)) < 1e-9 * np.linalg.norm(a) * np.linalg.norm(n):
+            raise ValueError("fiber_reference_axis must not be parallel to fiber_plane_normal")
+        if np.linalg.norm(self.field_direction) < 1e-12:
+            raise ValueError("field_direction must be nonzero")
+        return self
+
+
+class BoundarySpec(_Spec):
+    """Conditions on one boundary set: fixed components, prescribed displacements (ramped
+    with the load) and dead forces (the total on the set, ramped with the load)."""
+
+    set: str = Field(..., min_length=1)
+    fix: list[Axis] = []
+    displacement_mm: dict[Axis, float] = {}
+    force_N: dict[Axis, float] = {}
+
+    @model_validator(mode="after")
+    def _something_and_no_clash(self) -> BoundarySpec:
+        if not (self.fix or self.displacement_mm or self.force_N):
+            raise ValueError("give fix, displacement_mm and/or force_N")
+        both = set(self.fix) & set(self.displacement_mm)
+        clash = (set(self.fix) | set(self.displacement_mm)) & set(self.force_N)
+        if both or clash:
+            raise ValueError(
+                f"component(s) {sorted(both | clash)} are both prescribed and loaded (or "
+                "fixed and displaced): give each component one condition"
+            )
+        return self
+
+
+class PointSpec(_Spec):
+    """An output point: its displacement is reported as NAME_ux_mm, NAME_uy_mm, NAME_uz_mm."""
+
+    name: str = Field(..., pattern=NAME_PATTERN)
+    at_mm: Vector3
+
+
+class ReactionSpec(_Spec):
+    """An output reaction: the signed total reaction force of one component on a set, NAME_N."""
+
+    name: str = Field(..., pattern=NAME_PATTERN)
+    set: str = Field(..., min_length=1)
+    component: Axis
+
+
+class MeshLoading(_Spec):
+    voltage_V: float = Field(0.0, ge=0.0, le=1e6, description="0: a mechanical case")
+    increments: int = Field(4, ge=1, le=1000)
+
+
+class MeshOptions(_Spec):
+    """Options of a mesh read from a file (its element counts are the file's)."""
+
+    integration: Literal["reduced", "full"] | None = Field(
+        None,
+        description="hexahedra: 'reduced' 2x2x2, 'full' 3x3x3 (default); wedge15: 3 x 2 or "
+        "3 x 3 (default) points; tetrahedra always take their one rule",
+    )
+
+
+class MeshCase(_Spec):
+    """Any actuator: a mesh with regions, boundary sets, outputs and a load."""
+
+    problem: Literal["mesh"] = "mesh"
+    geometry: MeshGeometry
+    regions: dict[str, RegionSpec] = Field(..., min_length=1)
+    boundary: list[BoundarySpec] = []
+    point: list[PointSpec] = []
+    reaction: list[ReactionSpec] = []
+    loading: MeshLoading = MeshLoading()
+    mesh: MeshOptions = MeshOptions()
+    solver: SolverSpec = SolverSpec()
+
+    @model_validator(mode="after")
+    def _unique_names(self) -> MeshCase:
+        names = [p.name for p in self.point] + [r.name for r in self.reaction]
+        dup = sorted({n for n in names if names.count(n) > 1})
+        if dup:
+            raise ValueError(f"output names must be unique: {dup}")
+        return self
+
+
+Case = Annotated[
+    BilayerCase | PureShearCase | TensileCase | MeshCase, Field(discriminator="problem")
+]
 _ADAPTER: TypeAdapter = TypeAdapter(Case)
-_PROBLEMS = {"bilayer": BilayerCase, "pure_shear": PureShearCase, "tensile": TensileCase}
+_PROBLEMS = {
+    "bilayer": BilayerCase, "pure_shear": PureShearCase, "tensile": TensileCase, "mesh": MeshCase
+}  # fmt: skip
 
 
 def _message(err: dict[str, Any]) -> dict[str, str]:
@@ -255,7 +396,7 @@ def _message(err: dict[str, Any]) -> dict[str, str]:
     return {"field": where, "message": err["msg"]}
 
 
-def parse_case(data: dict[str, Any] | BaseModel) -> BilayerCase | PureShearCase | TensileCase:
+def parse_case(data: dict[str, Any] | BaseModel) -> Any:
     """Validate a case given as a dict (TOML/JSON); ``problem`` defaults to "bilayer"."""
     if isinstance(data, BaseModel):
         data = data.model_dump()
@@ -267,8 +408,9 @@ def parse_case(data: dict[str, Any] | BaseModel) -> BilayerCase | PureShearCase 
     except ValidationError as exc:
         raise CaseError([_message(e) for e in exc.errors()]) from None
     # material parameters that only make sense together (e.g. fibres on a fibre-less preset)
-    for name in ("active", "passive", "material"):
-        spec = getattr(case, name, None)
+    specs = [(name, getattr(case, name, None)) for name in ("active", "passive", "material")]
+    specs += [(f"regions.{k}", v) for k, v in (getattr(case, "regions", None) or {}).items()]
+    for name, spec in specs:
         if spec is not None:
             try:
                 spec.build()
@@ -287,12 +429,24 @@ def read_spec_file(path: Path, error: type[ValueError] = CaseError) -> dict[str,
         raise error([{"field": "(file)", "message": f"{path.name}: {exc}"}]) from None
 
 
-def load_case(path: str | Path) -> BilayerCase | PureShearCase | TensileCase:
-    """Read and validate a TOML (or .json) case file."""
+def load_case(path: str | Path) -> Any:
+    """Read and validate a TOML (or .json) case file. A mesh file it names is taken relative
+    to the case file's folder (and made absolute)."""
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"case file not found: {path}")
-    return parse_case(read_spec_file(path))
+    return parse_case(anchor_paths(read_spec_file(path), path.parent))
+
+
+def anchor_paths(data: dict[str, Any], folder: Path) -> dict[str, Any]:
+    """The case (or study base) ``data`` with its relative ``geometry.mesh_file`` made
+    absolute against ``folder`` (the folder of the file that names it)."""
+    geo = data.get("geometry") if isinstance(data, dict) else None
+    if isinstance(geo, dict) and isinstance(geo.get("mesh_file"), str):
+        mf = Path(geo["mesh_file"]).expanduser()
+        if not mf.is_absolute():
+            data = {**data, "geometry": {**geo, "mesh_file": str((folder / mf).absolute())}}
+    return data
 
 
 def case_hash(case: BaseModel, version: str = __version__) -> str:

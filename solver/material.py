@@ -88,6 +88,8 @@ class FiberDE:
     bulk_modulus: float | None = None
     eps_r: float = 1.0
     name: str = field(default="custom", compare=False)
+    fiber_reference_axis: tuple[float, float, float] = (1.0, 0.0, 0.0)
+    fiber_plane_normal: tuple[float, float, float] = (0.0, 0.0, 1.0)
 
     def __post_init__(self) -> None:
         def need(ok: bool, what: str, allowed: str) -> None:
@@ -131,9 +133,23 @@ class FiberDE:
         return self.fiber_angle_deg is not None and self.k1 > 0
 
     def fiber_directions(self) -> np.ndarray:
-        """Unit reference directions A1, A2 of the two families, shape (2, 3)."""
+        """Unit reference directions A1, A2 of the two families, shape (2, 3): at +-angle from
+        ``fiber_reference_axis`` (its part normal to ``fiber_plane_normal``) in the plane
+        normal to ``fiber_plane_normal``; the defaults give (cos, +-sin, 0) in the X-Y plane."""
         t = math.radians(self.fiber_angle_deg or 0.0)
-        return np.array([[math.cos(t), math.sin(t), 0.0], [math.cos(t), -math.sin(t), 0.0]])
+        if self.fiber_reference_axis == (1.0, 0.0, 0.0) and self.fiber_plane_normal == (
+            0.0, 0.0, 1.0
+        ):  # fmt: skip
+            return np.array([[math.cos(t), math.sin(t), 0.0], [math.cos(t), -math.sin(t), 0.0]])
+        n = np.asarray(self.fiber_plane_normal, float)
+        n = n / np.linalg.norm(n)
+        a = np.asarray(self.fiber_reference_axis, float)
+        e1 = a - (a @ n) * n
+        if np.linalg.norm(e1) < 1e-9 * np.linalg.norm(a):
+            raise ValueError("fiber_reference_axis must not be parallel to fiber_plane_normal")
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(n, e1)
+        return np.array([math.cos(t) * e1 + math.sin(t) * e2, math.cos(t) * e1 - math.sin(t) * e2])
 
     # ------------------------------------------------------------------ kinematics
     def _state(self, F: np.ndarray, E: np.ndarray | None):
@@ -334,8 +350,13 @@ def preset(name: str, fiber_angle_deg: float | None = None, **overrides) -> Fibe
         raise ValueError(
             f"material {name!r} has no fibres: give k1_MPa to add fibres at {fiber_angle_deg} deg"
         )
+    frame = {
+        k: tuple(float(x) for x in overrides.pop(k))
+        for k in ("fiber_reference_axis", "fiber_plane_normal")
+        if overrides.get(k) is not None
+    }
     unknown = set(overrides) - {"c10", "c01", "k1", "k2", "eps_r", "bulk_modulus"}
     if unknown:
         raise ValueError(f"unknown material parameter(s): {sorted(unknown)}")
     params.update({k: v for k, v in overrides.items() if v is not None})
-    return FiberDE(fiber_angle_deg=fiber_angle_deg, name=name, **params)
+    return FiberDE(fiber_angle_deg=fiber_angle_deg, name=name, **params, **frame)

@@ -23,11 +23,11 @@ from solver import __version__
 from solver.case import parse_case
 from solver.fem.assembly import Assembler
 from solver.fem.newton import Cancelled, Report, solve
-from solver.problems import bilayer, pure_shear, tensile
+from solver.problems import bilayer, mesh_case, pure_shear, tensile
 
 log = logging.getLogger("frde.run")
 
-PROBLEMS = {"bilayer": bilayer, "pure_shear": pure_shear, "tensile": tensile}
+PROBLEMS = {"bilayer": bilayer, "pure_shear": pure_shear, "tensile": tensile, "mesh": mesh_case}
 
 __all__ = ["Cancelled", "resolve_case", "solve_case", "PROBLEMS"]
 
@@ -35,6 +35,18 @@ __all__ = ["Cancelled", "resolve_case", "solve_case", "PROBLEMS"]
 def resolve_case(case: Any):
     """The validated case with every default filled in (the mesh included): hash this one."""
     case = parse_case(case)
+    if case.problem == "mesh":  # the mesh file's content is part of the case (and its hash)
+        geo = case.geometry
+        sha = mesh_case.file_sha256(geo.mesh_file) if Path(geo.mesh_file).is_file() else None
+        if sha is None:
+            raise mesh_case.MeshInputError(f"geometry.mesh_file: {geo.mesh_file}: no such file")
+        rule = case.mesh.integration or mesh_case.DEFAULT_INTEGRATION
+        return case.model_copy(
+            update={
+                "geometry": geo.model_copy(update={"mesh_sha256": sha}),
+                "mesh": case.mesh.model_copy(update={"integration": rule}),
+            }
+        )
     if case.mesh is None:
         case = case.model_copy(update={"mesh": PROBLEMS[case.problem].default_mesh(case)})
     if case.mesh.integration is None:

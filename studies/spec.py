@@ -240,8 +240,22 @@ def shipped_names() -> list[str]:
 
 
 def load_study(path: str | Path) -> Study:
-    """Read and validate a study file (TOML, or JSON if it ends in .json)."""
-    return parse_study(read_spec_file(find_study(path), StudyError))
+    """Read and validate a study file (TOML, or JSON if it ends in .json). A relative
+    ``geometry.mesh_file`` (in the base or as sweep values) is relative to the study file."""
+    from solver.case import anchor_paths
+
+    path = find_study(path)
+    data = read_spec_file(path, StudyError)
+    folder = path.parent
+    if isinstance(data.get("base"), dict):
+        data["base"] = anchor_paths(data["base"], folder)
+    sweep = data.get("sweep")
+    if isinstance(sweep, dict) and isinstance(sweep.get("geometry.mesh_file"), list):
+        sweep["geometry.mesh_file"] = [
+            anchor_paths({"geometry": {"mesh_file": v}}, folder)["geometry"]["mesh_file"]
+            for v in sweep["geometry.mesh_file"]
+        ]
+    return parse_study(data)
 
 
 # --- expansion ------------------------------------------------------------------------------

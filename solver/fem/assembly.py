@@ -40,7 +40,7 @@ class Assembler:
         self.mesh = mesh
         self.regions = regions
         elem = element_for(mesh.cell_type)
-        xi, w = elem.quadrature if quad_order is None else _gauss(quad_order)
+        xi, w = elem.rule(quad_order)
         _, dNdxi = elem.shape(xi)  # (nq, nn, 3)
         X = mesh.points[mesh.cells]  # (ne, nn, 3)
         Jac = np.einsum("eai,qaj->eqij", X, dNdxi)  # dX_i/dxi_j
@@ -157,10 +157,6 @@ class Assembler:
         return Jm, sm
 
 
-def _gauss(order: int):
-    from solver.fem.elements import gauss_hex
-
-    return gauss_hex(order)
 
 
 class SparsePattern:

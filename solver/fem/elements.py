@@ -2,7 +2,14 @@
 
 An element is reference data only (scikit-fem style): ``shape(xi)`` returns N (n_points, n_nodes)
 and dN/dxi (n_points, n_nodes, 3) at reference points xi (n_points, 3) in [-1, 1]^3
-(tetrahedra: the unit simplex).
+(tetrahedra: the unit simplex; wedges: the unit triangle in (xi, eta) times [-1, 1] in zeta).
+
+Hexahedra integrate with tensor Gauss rules (``quad_order`` points per direction). Tetrahedra
+and wedges carry their own rules: tet4 1 point, tet10 the 4-point rule of degree 2 (as C3D10),
+wedge6 1 x 2 points, wedge15 3 x 3 points (a degree-2 triangle rule times 3 Gauss points along
+the wedge; ``quad_order`` 2 gives 3 x 2). The simplex elements' shape functions are products of
+barycentric coordinates; their derivatives are taken by the complex step, exact to round-off
+for polynomials.
 """
 
 from __future__ import annotations
@@ -62,9 +69,91 @@ def _lagrange_1d(xi: np.ndarray, node: float):
     return 0.5 * xi * (xi + 1), xi + 0.5
 
 
+_TET4 = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], dtype=float)
+_TET_EDGES = [(0, 1), (1, 2), (0, 2), (0, 3), (1, 3), (2, 3)]  # VTK order of the mid-nodes
+_TET10 = np.vstack([_TET4, [(_TET4[a] + _TET4[b]) / 2 for a, b in _TET_EDGES]])
+_WEDGE6 = np.array(
+    [[0, 0, -1], [1, 0, -1], [0, 1, -1], [0, 0, 1], [1, 0, 1], [0, 1, 1]], dtype=float
+)
+_WEDGE_EDGES = [(0, 1), (1, 2), (2, 0), (3, 4), (4, 5), (5, 3), (0, 3), (1, 4), (2, 5)]
+_WEDGE15 = np.vstack([_WEDGE6, [(_WEDGE6[a] + _WEDGE6[b]) / 2 for a, b in _WEDGE_EDGES]])
+
+
+def _barycentric(x, y):
+    return (1 - x - y, x, y)
+
+
+def _tet_polys(cell_type: str, x, y, z):
+    """Shape functions of the tetrahedra at (x, y, z) (arrays, real or complex)."""
+    L = (1 - x - y - z, x, y, z)
+    if cell_type == "tetra":
+        return list(L)
+    return [Li * (2 * Li - 1) for Li in L] + [4 * L[a] * L[b] for a, b in _TET_EDGES]
+
+
+def _wedge_polys(cell_type: str, x, y, z):
+    """Shape functions of the wedges (VTK order): triangle (x, y), axis z in [-1, 1]."""
+    L = _barycentric(x, y)
+    lo, hi = (1 - z) / 2, (1 + z) / 2
+    if cell_type == "wedge":
+        return [Li * lo for Li in L] + [Li * hi for Li in L]
+    bub = 1 - z * z
+    corners = [Li * (2 * Li - 1) * lo - Li * bub / 2 for Li in L]
+    corners += [Li * (2 * Li - 1) * hi - Li * bub / 2 for Li in L]
+    mids = [4 * L[a] * L[b] * lo for a, b in ((0, 1), (1, 2), (2, 0))]
+    mids += [4 * L[a] * L[b] * hi for a, b in ((0, 1), (1, 2), (2, 0))]
+    mids += [Li * bub for Li in L]
+    return corners + mids
+
+
+_POLYS = {"tetra": _tet_polys, "tetra10": _tet_polys, "wedge": _wedge_polys,
+          "wedge15": _wedge_polys}  # fmt: skip
+
+
+def _polynomial_shape(cell_type: str, xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """N (n, nn) and dN/dxi (n, nn, 3) of a polynomial element; derivatives by complex step."""
+    f = _POLYS[cell_type]
+    N = np.stack(f(cell_type, *xi.T), axis=-1)
+    h = 1e-30
+    dN = np.empty(N.shape + (3,))
+    for k in range(3):
+        z = xi.astype(complex)
+        z[:, k] += 1j * h
+        dN[:, :, k] = np.stack(f(cell_type, *z.T), axis=-1).imag / h
+    return N, dN
+
+
+def tet_rule(points: int) -> tuple[np.ndarray, np.ndarray]:
+    """Tetrahedron rules on the unit simplex (volume 1/6): 1 point (degree 1), 4 (degree 2)."""
+    if points == 1:
+        return np.full((1, 3), 0.25), np.array([1 / 6])
+    a, b = 0.5854101966249685, 0.1381966011250105
+    X = np.array([[b, b, b], [a, b, b], [b, a, b], [b, b, a]])
+    return X, np.full(4, 1 / 24)
+
+
+def triangle_rule(points: int) -> tuple[np.ndarray, np.ndarray]:
+    """Triangle rules on the unit triangle (area 1/2): 1 point (degree 1), 3 (degree 2)."""
+    if points == 1:
+        return np.array([[1 / 3, 1 / 3]]), np.array([0.5])
+    X = np.array([[1 / 6, 1 / 6], [2 / 3, 1 / 6], [1 / 6, 2 / 3]])
+    return X, np.full(3, 1 / 6)
+
+
+def wedge_rule(tri_points: int, line_points: int) -> tuple[np.ndarray, np.ndarray]:
+    """A triangle rule times a Gauss-Legendre rule along the wedge's axis."""
+    T, wt = triangle_rule(tri_points)
+    z, wz = np.polynomial.legendre.leggauss(line_points)
+    X = np.array([[t[0], t[1], zz] for t in T for zz in z])
+    W = np.array([a * b for a in wt for b in wz])
+    return X, W
+
+
 @dataclass(frozen=True)
 class Element:
-    """Reference element: meshio cell type, reference nodes (n_nodes, 3), quadrature order."""
+    """Reference element: meshio cell type, reference nodes (n_nodes, 3), quadrature order
+    (Gauss points per direction of the hexahedra; the default rule of the others, see
+    :meth:`rule`)."""
 
     cell_type: str
     ref_nodes: np.ndarray
@@ -74,12 +163,32 @@ class Element:
     def n_nodes(self) -> int:
         return len(self.ref_nodes)
 
+    @property
+    def is_hexahedron(self) -> bool:
+        return self.cell_type.startswith("hexahedron")
+
     @cached_property
     def quadrature(self) -> tuple[np.ndarray, np.ndarray]:
-        return gauss_hex(self.quad_order)
+        return self.rule(None)
+
+    def rule(self, quad_order: int | None) -> tuple[np.ndarray, np.ndarray]:
+        """Quadrature points (nq, 3) and weights (nq,): ``quad_order`` Gauss points per
+        direction for hexahedra and along a wedge's axis (None: the element's default)."""
+        n = self.quad_order if quad_order is None else quad_order
+        if self.is_hexahedron:
+            return gauss_hex(n)
+        if self.cell_type == "tetra":
+            return tet_rule(1)
+        if self.cell_type == "tetra10":
+            return tet_rule(4)
+        if self.cell_type == "wedge":
+            return wedge_rule(1, n)
+        return wedge_rule(3, n)
 
     def shape(self, xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         xi = np.atleast_2d(np.asarray(xi, float))
+        if self.cell_type in _POLYS:
+            return _polynomial_shape(self.cell_type, xi)
         x, y, z = xi[:, 0:1], xi[:, 1:2], xi[:, 2:3]
         a, b, c = self.ref_nodes.T
         if self.cell_type == "hexahedron":
@@ -132,7 +241,13 @@ ELEMENTS = {
     "hexahedron": Element("hexahedron", _HEX8, 2),
     "hexahedron20": Element("hexahedron20", _HEX20, 3),
     "hexahedron27": Element("hexahedron27", _HEX27, 3),
+    "tetra": Element("tetra", _TET4, 1),
+    "tetra10": Element("tetra10", _TET10, 2),
+    "wedge": Element("wedge", _WEDGE6, 2),
+    "wedge15": Element("wedge15", _WEDGE15, 3),
 }
+# first-order cells: accepted, but they lock in bending and near incompressibility
+LINEAR_CELL_TYPES = ("hexahedron", "tetra", "wedge")
 
 
 def element_for(cell_type: str) -> Element:

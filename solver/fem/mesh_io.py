@@ -37,19 +37,26 @@ import numpy as np
 
 from solver.fem.mesh import Mesh
 
-SUPPORTED_CELL_TYPES = ("hexahedron", "hexahedron20", "hexahedron27", "tetra", "tetra10")
+# meshio 5.3 reads gmsh's 15-node wedges but lacks their dimension (KeyError 'wedge15' in
+# CellBlock); the table is meshio's own, and the entry is what a later meshio has
+_meshio_mesh = __import__("meshio._mesh", fromlist=["topological_dimension"])
+_meshio_mesh.topological_dimension.setdefault("wedge15", 3)
+
+SUPPORTED_CELL_TYPES = (
+    "hexahedron", "hexahedron20", "hexahedron27", "tetra", "tetra10", "wedge", "wedge15"
+)  # fmt: skip
 NODES_PER_CELL = {
     "hexahedron": 8,
     "hexahedron20": 20,
     "hexahedron27": 27,
     "tetra": 4,
     "tetra10": 10,
+    "wedge": 6,
+    "wedge15": 15,
 }
 # meshio volume types we can recognise but do not support
 _OTHER_VOLUME_TYPES = {
-    "wedge",
     "wedge12",
-    "wedge15",
     "wedge18",
     "pyramid",
     "pyramid13",

@@ -1,0 +1,302 @@
+"""Any actuator from a mesh file (``problem = "mesh"``): regions, boundary sets, outputs.
+
+The mesh's volume groups are the regions (each given its material, fibre frame and, under the
+nominal-field model, its field), its surface groups (or node sets) the boundary sets. One
+stage ramps everything with the load factor lam in [0, 1]: the voltage (the nominal field
+``voltage / electrode_gap_mm`` along ``field_direction`` in each electroded region), the
+prescribed displacements and the dead forces. Each reported step carries the displacement of
+every ``[[point]]`` (interpolated in the element that holds it) and the signed total reaction
+of every ``[[reaction]]``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from solver.case import MeshCase
+from solver.fem.assembly import Region
+from solver.fem.boundary import FACE_TYPES, BoundarySet, nodal_weights
+from solver.fem.constraints import Dirichlet, NodalForces, constant, ramp
+from solver.fem.elements import LINEAR_CELL_TYPES, element_for
+from solver.fem.mesh import Mesh
+from solver.fem.newton import Report, Stage
+from solver.problems.common import ProblemSetup, newton_options, reaction
+
+log = logging.getLogger("frde.mesh")
+
+DEFAULT_INTEGRATION = "full"
+AXES = {"x": 0, "y": 1, "z": 2}
+
+
+class MeshInputError(ValueError):
+    """The mesh file, or what the case asks of it, is unusable: one line naming file and group."""
+
+
+@dataclass
+class ActuatorMesh:
+    """A volume mesh (unused points removed) and its boundary sets by name."""
+
+    mesh: Mesh
+    sets: dict[str, BoundarySet]
+    source: str
+    sha256: str
+
+
+def file_sha256(path: str | Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def _surface_sets(m) -> dict[str, BoundarySet]:
+    """Named surface groups (gmsh physical groups of dimension 2, else meshio cell sets on
+    face blocks) and meshio point sets."""
+    faces: dict[str, list[tuple[str, np.ndarray]]] = {}
+    blocks = [(i, b) for i, b in enumerate(m.cells) if b.type in FACE_TYPES]
+    names2 = {
+        int(np.ravel(v)[0]): n
+        for n, v in (m.field_data or {}).items()
+        if np.size(v) >= 2 and int(np.ravel(v)[1]) == 2
+    }
+    tags = m.cell_data.get("gmsh:physical")
+    if tags is not None and names2:
+        for i, b in blocks:
+            t = np.asarray(tags[i]).astype(np.int64)
+            for tag in np.unique(t):
+                if int(tag) in names2:
+                    conn = np.asarray(b.data, np.int64)[t == tag]
+                    faces.setdefault(names2[int(tag)], []).append((b.type, conn))
+    elif m.cell_sets:
+        for name, per_block in m.cell_sets.items():
+            if name.startswith("gmsh:"):
+                continue
+            for i, b in blocks:
+                if i < len(per_block) and per_block[i] is not None and len(per_block[i]):
+                    conn = np.asarray(b.data, np.int64)[np.asarray(per_block[i], np.int64)]
+                    faces.setdefault(name, []).append((b.type, conn))
+    sets = {
+        name: BoundarySet(np.unique(np.concatenate([c.ravel() for _, c in fl])), fl)
+        for name, fl in faces.items()
+    }
+    for name, nodes in (m.point_sets or {}).items():
+        sets.setdefault(name, BoundarySet(np.unique(np.asarray(nodes, np.int64))))
+    return sets
+
+
+def read_actuator_mesh(path: str | Path) -> ActuatorMesh:
+    """Read a mesh file: one volume cell type, its volume groups as regions, its surface
+    groups and node sets as boundary sets. Errors name the file."""
+    import meshio
+
+    from solver.fem.mesh_io import from_meshio
+
+    path = Path(path)
+    name = path.name
+    if not path.is_file():
+        raise MeshInputError(f"geometry.mesh_file: {path}: no such file")
+    try:
+        m = meshio.read(path)
+    except (Exception, SystemExit) as exc:  # noqa: BLE001 - meshio raises (or exits) many ways
+        msg = " ".join(str(exc).split()) or type(exc).__name__
+        raise MeshInputError(f"{name}: cannot be read as a mesh ({msg})") from None
+    try:
+        mesh = from_meshio(m)
+    except ValueError as exc:
+        raise MeshInputError(f"{name}: {exc}") from None
+    sets = _surface_sets(m)
+    used = np.unique(mesh.cells)
+    if len(used) < mesh.n_nodes:  # points of no volume cell (gmsh geometry points, ...)
+        new = -np.ones(mesh.n_nodes, np.int64)
+        new[used] = np.arange(len(used))
+        mesh = Mesh(mesh.points[used], new[mesh.cells], mesh.cell_type, mesh.regions)
+        for bs in sets.values():
+            bs.nodes = new[bs.nodes]
+            bs.nodes = bs.nodes[bs.nodes >= 0]
+            bs.faces = [(t, new[c]) for t, c in bs.faces if (new[c] >= 0).all()]
+    _check_geometry(mesh, name)
+    return ActuatorMesh(mesh, sets, str(path), file_sha256(path))
+
+
+def _check_geometry(mesh: Mesh, name: str) -> None:
+    """Inverted or degenerate elements (det dX/dxi <= 0 at a corner or a Gauss point)."""
+    elem = element_for(mesh.cell_type)
+    xi = np.vstack([elem.ref_nodes, elem.rule(None)[0]])
+    _, dN = elem.shape(xi)
+    X = mesh.points[mesh.cells]
+    det = np.linalg.det(np.einsum("eai,qaj->eqij", X, dN))
+    scale = np.abs(det).max(initial=0.0)
+    bad = np.flatnonzero((det <= 1e-12 * scale).any(axis=1))
+    if bad.size:
+        raise MeshInputError(
+            f"{name}: {bad.size} inverted or degenerate {mesh.cell_type} element(s), e.g. "
+            f"{bad[:5].tolist()} (0-based)"
+        )
+
+
+# --- points ------------------------------------------------------------------------------
+
+
+def locate(mesh: Mesh, at_mm: np.ndarray, tol: float = 1e-8) -> tuple[int, np.ndarray] | None:
+    """(element, shape-function values (nn,)) of the reference point ``at_mm``, or None when
+    no element holds it. Candidates by bounding box, then Newton on the element's map."""
+    elem = element_for(mesh.cell_type)
+    X = mesh.points[mesh.cells]
+    size = np.linalg.norm(X.max(axis=1) - X.min(axis=1), axis=1)
+    lo, hi = X.min(axis=1), X.max(axis=1)
+    pad = 1e-6 * size[:, None]
+    cand = np.flatnonzero(((at_mm >= lo - pad) & (at_mm <= hi + pad)).all(axis=1))
+    start = elem.ref_nodes.mean(axis=0)
+    for e in cand:
+        xi = start.copy()
+        for _ in range(30):
+            N, dN = elem.shape(xi[None])
+            r = N[0] @ X[e] - at_mm
+            if np.linalg.norm(r) <= 1e-13 * max(size[e], 1.0):
+                break
+            xi = xi - np.linalg.solve(X[e].T @ dN[0], r)
+        if _inside(mesh.cell_type, xi, tol) and np.linalg.norm(
+            elem.shape(xi[None])[0][0] @ X[e] - at_mm
+        ) <= 1e-9 * max(size[e], 1.0):
+            return int(e), elem.shape(xi[None])[0][0]
+    return None
+
+
+def _inside(cell_type: str, xi: np.ndarray, tol: float) -> bool:
+    x, y, z = xi
+    if cell_type.startswith("hexahedron"):
+        return bool(np.all(np.abs(xi) <= 1 + tol))
+    if cell_type.startswith("tetra"):
+        return bool(min(x, y, z, 1 - x - y - z) >= -tol)
+    return bool(min(x, y, 1 - x - y) >= -tol and abs(z) <= 1 + tol)
+
+
+# --- the problem -------------------------------------------------------------------------
+
+
+def build(case: MeshCase, actuator: ActuatorMesh | None = None) -> ProblemSetup:
+    """The FE problem of a mesh case (the mesh read from ``geometry.mesh_file`` unless given)."""
+    am = actuator or read_actuator_mesh(case.geometry.mesh_file)
+    mesh, sets, fname = am.mesh, am.sets, Path(am.source).name
+    warnings = []
+    if mesh.cell_type in LINEAR_CELL_TYPES:
+        msg = (
+            f"{fname}: first-order {mesh.cell_type} cells lock in bending and near "
+            "incompressibility; use second-order cells (gmsh -order 2) for a trustworthy answer"
+        )
+        log.warning(msg)
+        warnings.append(msg)
+    groups = sorted(mesh.regions)
+    missing = sorted(set(groups) - set(case.regions))
+    unknown = sorted(set(case.regions) - set(groups))
+    if unknown:
+        raise MeshInputError(
+            f"{fname}: regions {unknown} are not volume groups of the mesh (it has {groups})"
+        )
+    if missing:
+        raise MeshInputError(
+            f"{fname}: volume group(s) {missing} have no [regions.NAME] table (every volume "
+            f"group needs one; the mesh has {groups})"
+        )
+    in_region = np.zeros(mesh.n_elements, int)
+    for g in groups:
+        in_region[mesh.regions[g]] += 1
+    if (in_region == 0).any():
+        raise MeshInputError(
+            f"{fname}: {int((in_region == 0).sum())} volume cells belong to no volume group"
+        )
+    if (in_region > 1).any():
+        raise MeshInputError(f"{fname}: volume groups overlap (a cell in two regions)")
+    V = case.loading.voltage_V
+    regions = {}
+    for name, spec in case.regions.items():
+        field = np.zeros(3)
+        if spec.electrode_gap_mm is not None:
+            d = np.asarray(spec.field_direction, float)
+            field = V / spec.electrode_gap_mm * d / np.linalg.norm(d)
+        regions[name] = Region(mesh.regions[name], spec.build(), field)
+
+    def boundary_set(name: str, where: str) -> BoundarySet:
+        if name not in sets:
+            raise MeshInputError(
+                f"{fname}: {where}: boundary set {name!r} is not in the mesh (it has "
+                f"{sorted(sets) or 'no surface groups or node sets'})"
+            )
+        return sets[name]
+
+    bcs, forces, moving = [], [], False
+    for i, b in enumerate(case.boundary):
+        bs = boundary_set(b.set, f"boundary[{i}]")
+        for c in b.fix:
+            bcs.append(Dirichlet(bs.nodes, AXES[c], constant(0.0), f"{b.set} fix {c}"))
+        for c, v in b.displacement_mm.items():
+            bcs.append(Dirichlet(bs.nodes, AXES[c], ramp(0.0, v), f"{b.set} u_{c}"))
+            moving |= v != 0.0
+        for c, f_total in b.force_N.items():
+            if bs.faces:
+                nodes, w = nodal_weights(mesh.points, bs.faces)
+            else:  # a bare node set: equal shares
+                nodes, w = bs.nodes, np.ones(len(bs.nodes))
+            share = f_total * w / w.sum()
+            forces.append(NodalForces(nodes, AXES[c], ramp(0.0 * share, share), f"{b.set} F_{c}"))
+            moving |= f_total != 0.0
+    if not bcs:
+        raise MeshInputError(
+            f"{fname}: no [[boundary]] fixes or prescribes anything: the body is free to move"
+        )
+    points = []
+    for p in case.point:
+        hit = locate(mesh, np.asarray(p.at_mm, float))
+        if hit is None:
+            lo, hi = mesh.points.min(axis=0), mesh.points.max(axis=0)
+            raise MeshInputError(
+                f"{fname}: point {p.name!r} at {list(p.at_mm)} mm is outside the mesh "
+                f"(its box is {lo.round(6).tolist()} .. {hi.round(6).tolist()} mm)"
+            )
+        e, N = hit
+        points.append((p.name, mesh.cells[e], N))
+    reactions = [
+        (r.name, boundary_set(r.set, f"reaction {r.name!r}").nodes, AXES[r.component])
+        for r in case.reaction
+    ]
+    electric = V > 0 and any(s.electrode_gap_mm is not None for s in case.regions.values())
+    stage = Stage(
+        name="load",
+        n_reports=case.loading.increments,
+        dirichlet=bcs,
+        forces=forces,
+        field_scale=(lambda lam: lam) if electric else (lambda lam: 0.0),
+        values=(lambda lam: {"voltage_V": lam * V})
+        if V > 0
+        else (lambda lam: {"load_factor": lam}),
+        even_in_lam=electric and not moving,
+    )
+
+    def step_values(rep: Report) -> dict:
+        out = dict(rep.values)
+        for name, nodes, N in points:
+            u = N @ rep.u[nodes]
+            out.update({f"{name}_ux_mm": float(u[0]), f"{name}_uy_mm": float(u[1]),
+                        f"{name}_uz_mm": float(u[2])})  # fmt: skip
+        for name, nodes, comp in reactions:
+            out[f"{name}_N"] = reaction(rep, nodes, comp)
+        return out
+
+    prov = {
+        "mesh": {"file": fname, "sha256": am.sha256, "regions": groups,
+                 "boundary_sets": sorted(sets)},  # fmt: skip
+    }
+    if warnings:
+        prov["warnings"] = warnings
+    rule = case.mesh.integration or DEFAULT_INTEGRATION
+    quad = None
+    if mesh.cell_type.startswith("hexahedron") or mesh.cell_type.startswith("wedge"):
+        quad = 2 if rule == "reduced" else element_for(mesh.cell_type).quad_order
+    return ProblemSetup(mesh, regions, [stage], newton_options(case.solver), step_values, prov,
+                        quad_order=quad)  # fmt: skip
