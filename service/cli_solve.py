@@ -1,4 +1,5 @@
-"""``frde solve CASE.toml --json OUT.json [--h5 FIELDS.h5] [--quiet]``: one case end to end."""
+"""``frde solve CASE.toml --json OUT.json [--h5 FIELDS.h5] [--quiet] [--check-mesh]``: one case
+end to end (``--check-mesh``: and again on a refined mesh, with each output's change)."""
 
 from __future__ import annotations
 
@@ -25,6 +26,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", type=Path, dest="json_out", help="write the result JSON here")
     p.add_argument("--h5", type=Path, help="write the fields here (HDF5, with an .xdmf sidecar)")
     p.add_argument("--quiet", action="store_true", help="no progress or table on the terminal")
+    p.add_argument(
+        "--check-mesh",
+        action="store_true",
+        help="solve again on a uniformly refined mesh (twice as fine in every direction) and "
+        "report each output's relative change; a warning above 1 %%",
+    )
     p.set_defaults(func=run)
 
 
@@ -73,6 +80,28 @@ def _table(result: dict) -> str:
     return "\n".join(lines)
 
 
+def _check_mesh(case, result: dict, quiet: bool) -> dict:
+    """Solve the refined case and print each output's change (the check's table)."""
+    from solver.mesh_check import compare, refined_case
+    from solver.run import solve_case
+
+    fine_case = refined_case(case)
+    if not quiet:
+        print("frde solve --check-mesh: solving again on the refined mesh", file=sys.stderr)
+    fine = solve_case(fine_case, progress=_progress_printer(quiet))
+    check = compare(result, fine)
+    check["dofs"] = {"mesh": result["provenance"]["dofs"], "refined": fine["provenance"]["dofs"]}
+    check["refined_status"] = fine["status"]
+    print(f"mesh check: {check['dofs']['mesh']} -> {check['dofs']['refined']} DOFs, "
+          f"{check['steps_compared']} steps compared", file=sys.stderr)  # fmt: skip
+    for k, v in check["outputs"].items():
+        print(f"  {k:>22}: {v['coarse']:.6g} -> {v['fine']:.6g}  "
+              f"({100 * v['relative_change']:.3g} %)", file=sys.stderr)  # fmt: skip
+    for w in check["warnings"]:
+        print(f"warning: {w}", file=sys.stderr)
+    return check
+
+
 def run(args: argparse.Namespace) -> int:
     from service.paths import writable_file
     from solver.case import load_case
@@ -85,7 +114,8 @@ def run(args: argparse.Namespace) -> int:
     if args.h5 is not None:
         args.h5 = writable_file(args.h5, "--h5")
     if not args.quiet and case.problem == "mesh":
-        print(f"frde solve {args.case}: mesh {case.geometry.mesh_file}", file=sys.stderr)
+        g = case.geometry
+        print(f"frde solve {args.case}: mesh {g.mesh_file or g.geo_file}", file=sys.stderr)
     elif not args.quiet:
         m = case.mesh
         print(
@@ -96,6 +126,8 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     result = solve_case(case, fields_path=args.h5, progress=_progress_printer(args.quiet))
+    if args.check_mesh:
+        result["mesh_check"] = _check_mesh(case, result, args.quiet)
     if args.json_out is not None:
         write_json_atomic(args.json_out, result)
     if not args.quiet:

@@ -245,19 +245,31 @@ NAME_PATTERN = r"^[A-Za-z_][A-Za-z0-9_]*$"
 
 
 class MeshGeometry(_Spec):
-    """Where the mesh comes from: a mesh file (relative paths are relative to the case file)."""
+    """Where the mesh comes from: a mesh file, or a gmsh .geo meshed at run time (relative
+    paths are relative to the case or study file)."""
 
     mesh_file: str | None = Field(
         None, description="gmsh .msh (2.2/4.1) or any meshio volume mesh with named groups"
     )
+    geo_file: str | None = Field(
+        None, description="a gmsh .geo, meshed by frde (second order) and cached by content"
+    )
+    parameters: dict[str, float] = Field(
+        {}, description="numbers the .geo reads (DefineNumber), as gmsh -setnumber sets them"
+    )
+    mesh_size_factor: float = Field(
+        1.0, gt=0.0, le=10.0, description=".geo: gmsh's Mesh.MeshSizeFactor (0.5 = finer)"
+    )
     mesh_sha256: str | None = Field(
-        None, description="filled in by frde: the content hash of the mesh file (case hashes)"
+        None, description="filled in by frde: the content hash of the mesh (or .geo) file"
     )
 
     @model_validator(mode="after")
     def _one_source(self) -> MeshGeometry:
-        if not self.mesh_file:
-            raise ValueError("geometry.mesh_file is required for problem 'mesh'")
+        if bool(self.mesh_file) == bool(self.geo_file):
+            raise ValueError("give exactly one of geometry.mesh_file, geometry.geo_file")
+        if self.parameters and not self.geo_file:
+            raise ValueError("geometry.parameters are for a geometry.geo_file")
         return self
 
 
@@ -350,6 +362,9 @@ class MeshOptions(_Spec):
         description="hexahedra: 'reduced' 2x2x2, 'full' 3x3x3 (default); wedge15: 3 x 2 or "
         "3 x 3 (default) points; tetrahedra always take their one rule",
     )
+    refine: int = Field(
+        0, ge=0, le=3, description="uniform refinements of the mesh (each splits a cell in 8)"
+    )
 
 
 class MeshCase(_Spec):
@@ -439,13 +454,15 @@ def load_case(path: str | Path) -> Any:
 
 
 def anchor_paths(data: dict[str, Any], folder: Path) -> dict[str, Any]:
-    """The case (or study base) ``data`` with its relative ``geometry.mesh_file`` made
-    absolute against ``folder`` (the folder of the file that names it)."""
+    """The case (or study base) ``data`` with its relative ``geometry.mesh_file`` or
+    ``geo_file`` made absolute against ``folder`` (the folder of the file that names it)."""
     geo = data.get("geometry") if isinstance(data, dict) else None
-    if isinstance(geo, dict) and isinstance(geo.get("mesh_file"), str):
-        mf = Path(geo["mesh_file"]).expanduser()
-        if not mf.is_absolute():
-            data = {**data, "geometry": {**geo, "mesh_file": str((folder / mf).absolute())}}
+    for key in ("mesh_file", "geo_file"):
+        if isinstance(geo, dict) and isinstance(geo.get(key), str):
+            mf = Path(geo[key]).expanduser()
+            if not mf.is_absolute():
+                geo = {**geo, key: str((folder / mf).absolute())}
+                data = {**data, "geometry": geo}
     return data
 
 

@@ -37,9 +37,10 @@ def resolve_case(case: Any):
     case = parse_case(case)
     if case.problem == "mesh":  # the mesh file's content is part of the case (and its hash)
         geo = case.geometry
-        sha = mesh_case.file_sha256(geo.mesh_file) if Path(geo.mesh_file).is_file() else None
-        if sha is None:
-            raise mesh_case.MeshInputError(f"geometry.mesh_file: {geo.mesh_file}: no such file")
+        key, source = ("mesh_file", geo.mesh_file) if geo.mesh_file else ("geo_file", geo.geo_file)
+        if not Path(source).is_file():
+            raise mesh_case.MeshInputError(f"geometry.{key}: {source}: no such file")
+        sha = mesh_case.file_sha256(source)
         rule = case.mesh.integration or mesh_case.DEFAULT_INTEGRATION
         return case.model_copy(
             update={

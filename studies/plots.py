@@ -181,6 +181,75 @@ def _tensile(axes, outcomes: list[CaseOutcome]) -> int:
     return len(drawn)
 
 
+def _mesh_outputs(outcomes: list[CaseOutcome]) -> list[str]:
+    """The step outputs of mesh cases: each point's u_z, then each reaction (file order)."""
+    keys: list[str] = []
+    for o in outcomes:
+        for s in (o.result or {}).get("steps", [])[:1]:
+            keys += [k for k in s if (k.endswith("_uz_mm") or k.endswith("_N")) and k not in keys]
+    return keys
+
+
+def _load_key(outcomes: list[CaseOutcome]) -> str:
+    volt = any(s.get("voltage_V") for o in outcomes for s in (o.result or {}).get("steps", []))
+    return "voltage_V" if volt else "load_factor"
+
+
+def _mesh_plots(outcomes: list[CaseOutcome], out_dir: Path, name: str) -> list[Path]:
+    """Mesh cases: every output against the load, one line per case; and, for each swept
+    number, every output at the full load against it, one line per value of the others."""
+    keys = _mesh_outputs(outcomes)
+    if not outcomes or not keys:
+        return []
+    load = _load_key(outcomes)
+    xlabel, xscale = ("voltage (kV)", 1e-3) if load == "voltage_V" else ("load factor", 1.0)
+    written = []
+    fig, axes = _figure(len(keys))
+    for ax, key in zip(axes, keys, strict=True):
+        for o in outcomes:
+            xs, ys = _series(o, load, key)
+            if len(xs):
+                xs, ys = np.concatenate([[0.0], xs]), np.concatenate([[0.0], ys])
+                ax.plot(xs * xscale, ys, "-o", ms=3, label=o.label)
+        ax.set(xlabel=xlabel, ylabel=key)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize="small")
+    fig.suptitle(f"{name}: outputs against the load" if name else "outputs against the load")
+    fig.savefig(out_dir / "outputs-vs-load.png", dpi=120)
+    written.append(out_dir / "outputs-vs-load.png")
+    varying = _varying(outcomes)
+    for p in varying:
+        have = [o for o in outcomes if o.params.get(p) is not None]
+        if len(have) < 2 or not all(isinstance(o.params[p], int | float) for o in have):
+            continue
+        others = [q for q in varying if q != p]
+        groups: dict[str, list[CaseOutcome]] = {}
+        for o in have:
+            label = ", ".join(f"{q.rsplit('.', 1)[-1]}={_fmt_param(o.params.get(q))}"
+                              for q in others)  # fmt: skip
+            groups.setdefault(label or "cases", []).append(o)
+        fig, axes = _figure(len(keys))
+        for ax, key in zip(axes, keys, strict=True):
+            for label, group in groups.items():
+                pts = sorted((float(o.params[p]), o.result["steps"][-1][key]) for o in group
+                             if o.result.get("steps") and o.result["steps"][-1].get(key)
+                             is not None)  # fmt: skip
+                if pts:
+                    ax.plot(*zip(*pts, strict=True), "-o", ms=4, label=label)
+            ax.set(xlabel=p.rsplit(".", 1)[-1], ylabel=f"{key} at full load")
+            ax.grid(alpha=0.3)
+        axes[0].legend(fontsize="small")
+        short = p.rsplit(".", 1)[-1].replace("_", "-")
+        fig.suptitle(f"{name}: outputs against {p}" if name else f"outputs against {p}")
+        fig.savefig(out_dir / f"outputs-vs-{short}.png", dpi=120)
+        written.append(out_dir / f"outputs-vs-{short}.png")
+    return written
+
+
+def _fmt_param(v: Any) -> str:
+    return "none" if v is None else f"{v:g}" if isinstance(v, float) else str(v)
+
+
 def write_plots(outcomes: Iterable[CaseOutcome], out_dir: str | Path, name: str = "") -> list[Path]:
     """Write every plot that the outcomes support into ``out_dir``; returns the files."""
     out_dir = Path(out_dir)
@@ -242,4 +311,5 @@ def write_plots(outcomes: Iterable[CaseOutcome], out_dir: str | Path, name: str 
             fig.suptitle(f"{name}: {title}" if name else title)
             fig.savefig(out_dir / f"{stem}.png", dpi=120)
             written.append(out_dir / f"{stem}.png")
+    written += _mesh_plots([o for o in outcomes if o.case.problem == "mesh"], out_dir, name)
     return written

@@ -129,13 +129,46 @@ def _submodel(annotation: Any) -> type[BaseModel] | None:
     return None
 
 
+def axis_paths(key: str) -> list[str]:
+    """The paths an axis sets: ``"a.b"``, or several linked ones ``"a.b, c.d"`` that take the
+    same value in each case (e.g. the fibre angle of two regions)."""
+    return [p.strip() for p in key.split(",") if p.strip()]
+
+
+def set_axis(data: dict[str, Any], key: str, value: Any) -> None:
+    for path in axis_paths(key):
+        set_path(data, path, value)
+
+
+def get_axis(data: dict[str, Any], key: str) -> Any:
+    return get_path(data, axis_paths(key)[0]) if axis_paths(key) else None
+
+
+def _mapping_value(annotation: Any) -> tuple[bool, Any]:
+    """(True, value annotation) for ``dict[str, X]`` (possibly in a union), else (False, None)."""
+    if typing.get_origin(annotation) is dict:
+        return True, typing.get_args(annotation)[1]
+    if typing.get_origin(annotation) in (typing.Union, types.UnionType):
+        for arg in typing.get_args(annotation):
+            found, value = _mapping_value(arg)
+            if found:
+                return True, value
+    return False, None
+
+
 def check_path(model: type[BaseModel], path: str) -> str | None:
-    """None if ``path`` names a field of the case model, else a message saying what does."""
+    """None if ``path`` names a field of the case model, else a message saying what does.
+    Inside a table of names (``regions``, ``geometry.parameters``) any name is a key."""
     if path == "problem":
         return "the problem cannot be swept (it decides which fields exist): use separate studies"
     cls: type[BaseModel] | None = model
     done: list[str] = []
+    mapping: Any = None  # the value annotation when the previous key was a dict field
     for key in path.split("."):
+        if mapping is not None:
+            cls, mapping = _submodel(mapping), None
+            done.append(key)
+            continue
         if cls is None:
             return f"{'.'.join(done)} is a value, not a table: it has no field {key!r}"
         fields = cls.model_fields
@@ -144,8 +177,12 @@ def check_path(model: type[BaseModel], path: str) -> str | None:
             hint = difflib.get_close_matches(key, list(fields), n=1)
             also = f" (did you mean {hint[0]!r}?)" if hint else ""
             return f"no field {key!r} in {where}{also}; it has: {', '.join(fields)}"
-        cls = _submodel(fields[key].annotation)
+        is_map, value = _mapping_value(fields[key].annotation)
+        mapping = value if is_map else None
+        cls = None if is_map else _submodel(fields[key].annotation)
         done.append(key)
+    if mapping is not None:
+        return f"{'.'.join(done)} is a table of names: name one of its entries"
     return None
 
 
@@ -189,7 +226,7 @@ def parse_study(data: dict[str, Any]) -> Study:
 
     for path, values in study.sweep.items():
         field = f"sweep.{_quoted(path)}"
-        bad = check_path(model, path)
+        bad = next(filter(None, (check_path(model, p) for p in axis_paths(path))), None)
         if bad:
             errors.append({"field": field, "message": bad})
             continue
@@ -198,12 +235,13 @@ def parse_study(data: dict[str, Any]) -> Study:
             continue
         for i, v in enumerate(values):
             trial = copy.deepcopy(study.base)
-            set_path(trial, path, v)
+            set_axis(trial, path, v)
             try:
                 parse_case(trial)
             except CaseError as exc:
+                linked = axis_paths(path)
                 msgs = "; ".join(
-                    e["message"] if e["field"] == path else f"{e['field']}: {e['message']}"
+                    e["message"] if e["field"] in linked else f"{e['field']}: {e['message']}"
                     for e in exc.errors
                 )
                 errors.append({"field": f"{field}[{i}]", "message": f"{_value(v)}: {msgs}"})
@@ -270,8 +308,9 @@ def _fmt(v: Any) -> str:
 
 
 def _short_names(paths: list[str]) -> dict[str, str]:
-    """The last path component where that is unambiguous, else the whole path."""
-    last = [p.rsplit(".", 1)[-1] for p in paths]
+    """The last path component where that is unambiguous, else the whole path (linked paths:
+    their first one's)."""
+    last = [axis_paths(p)[0].rsplit(".", 1)[-1] for p in paths]
     return {p: (s if last.count(s) == 1 else p) for p, s in zip(paths, last, strict=True)}
 
 
@@ -296,7 +335,7 @@ def expand(study: Study) -> list[ExpandedCase]:
     for combo in combos:
         data = copy.deepcopy(study.base)
         for (path, _), v in zip(axes, combo, strict=True):
-            set_path(data, path, v)
+            set_axis(data, path, v)
         label = " ".join(f"{names[p]}={_fmt(v)}" for (p, _), v in zip(axes, combo, strict=True))
         where = f"sweep case {label}" if label else "base"
         todo.append((label or "base", where, data))
@@ -318,7 +357,7 @@ def expand(study: Study) -> list[ExpandedCase]:
             errors += _case_errors(where, exc)
             continue
         dumped = case.model_dump(mode="json")
-        out.append(ExpandedCase(label, {p: get_path(dumped, p) for p in paths}, case))
+        out.append(ExpandedCase(label, {p: get_axis(dumped, p) for p in paths}, case))
     if errors:
         raise StudyError(errors)
     return out

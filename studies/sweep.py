@@ -119,7 +119,7 @@ def _estimated_cost(case) -> int:
     that the longest solve does not start last and leave the other workers idle. The cases
     of a plan are resolved already (their mesh filled in); others are resolved here."""
     if getattr(case, "problem", None) == "mesh":  # a mesh file: its size on disk stands in
-        path = Path(case.geometry.mesh_file)
+        path = Path(case.geometry.mesh_file or case.geometry.geo_file)
         return path.stat().st_size // 1000 if path.is_file() else 0
     m = getattr(case, "mesh", None)
     if m is None:

@@ -180,9 +180,29 @@ def _inside(cell_type: str, xi: np.ndarray, tol: float) -> bool:
 # --- the problem -------------------------------------------------------------------------
 
 
+def mesh_path(case: MeshCase) -> Path:
+    """The mesh file of a case: its ``mesh_file``, or its ``geo_file`` meshed (cached)."""
+    from solver.fem.gmsh_mesh import mesh_geo
+
+    g = case.geometry
+    if g.mesh_file:
+        return Path(g.mesh_file)
+    return mesh_geo(g.geo_file, g.parameters, g.mesh_size_factor)
+
+
 def build(case: MeshCase, actuator: ActuatorMesh | None = None) -> ProblemSetup:
     """The FE problem of a mesh case (the mesh read from ``geometry.mesh_file`` unless given)."""
-    am = actuator or read_actuator_mesh(case.geometry.mesh_file)
+    am = actuator or read_actuator_mesh(mesh_path(case))
+    if case.mesh.refine:
+        from solver.fem.refine import refine_uniform
+
+        fine, sets = am.mesh, am.sets
+        for _ in range(case.mesh.refine):
+            try:
+                fine, sets = refine_uniform(fine, sets)
+            except ValueError as exc:
+                raise MeshInputError(f"{Path(am.source).name}: mesh.refine: {exc}") from None
+        am = ActuatorMesh(fine, sets, am.source, am.sha256)
     mesh, sets, fname = am.mesh, am.sets, Path(am.source).name
     warnings = []
     if mesh.cell_type in LINEAR_CELL_TYPES:
@@ -290,7 +310,7 @@ def build(case: MeshCase, actuator: ActuatorMesh | None = None) -> ProblemSetup:
 
     prov = {
         "mesh": {"file": fname, "sha256": am.sha256, "regions": groups,
-                 "boundary_sets": sorted(sets)},  # fmt: skip
+                 "boundary_sets": sorted(sets), "refine": case.mesh.refine},  # fmt: skip
     }
     if warnings:
         prov["warnings"] = warnings
