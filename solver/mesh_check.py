@@ -44,10 +44,20 @@ def compare(coarse: dict, fine: dict) -> dict[str, Any]:
         out["warnings"].append("no step converged on both meshes: nothing to compare")
         return out
     keys = [k for k in fine["steps"][0] if k not in SKIP and k in coarse["steps"][0]]
+    series = {
+        k: (np.array([float(s[k]) for s in coarse["steps"][:n]]),
+            np.array([float(s[k]) for s in fine["steps"][:n]]))
+        for k in keys
+    }  # fmt: skip
+    # an output that is zero but for round-off (a symmetric mode) is judged on the scale of
+    # the outputs of its unit: 1e-6 of the largest of them
+    unit_scale: dict[str, float] = {}
+    for k, (_, b) in series.items():
+        unit = k.rsplit("_", 1)[-1]
+        unit_scale[unit] = max(unit_scale.get(unit, 0.0), float(np.abs(b).max()))
     for k in keys:
-        a = np.array([float(s[k]) for s in coarse["steps"][:n]])
-        b = np.array([float(s[k]) for s in fine["steps"][:n]])
-        scale = float(np.abs(b).max())
+        a, b = series[k]
+        scale = max(float(np.abs(b).max()), 1e-6 * unit_scale[k.rsplit("_", 1)[-1]])
         change = float(np.abs(a - b).max() / scale) if scale > 0 else 0.0
         row = {"coarse": float(a[-1]), "fine": float(b[-1]), "relative_change": change}
         out["outputs"][k] = row

@@ -38,12 +38,25 @@ def defined_numbers(text: str) -> list[str]:
     return sorted(set(_DEFINE.findall(text)))
 
 
+def onelab_names(text: str) -> dict[str, str]:
+    """Parameter key -> ONELAB name of each ``x = DefineNumber[..., Name "Group/key"]``: the
+    key is the variable ``x`` and also the last part of the name (``key``)."""
+    out = {}
+    for var, name in _NAMED.findall(text):
+        out[var] = name
+        out.setdefault(name.rsplit("/", 1)[-1], name)
+    return out
+
+
 def check_parameters(geo: Path, parameters: dict[str, float]) -> None:
     """Every parameter must be a number the .geo reads (a typo would be silently ignored)."""
     text = geo.read_text()
-    unknown = [k for k in parameters if not re.search(rf"\b{re.escape(k)}\b", text)]
+    named = onelab_names(text)
+    unknown = [
+        k for k in parameters if k not in named and not re.search(rf"\b{re.escape(k)}\b", text)
+    ]
     if unknown:
-        offered = defined_numbers(text)
+        offered = sorted(set(defined_numbers(text)) | set(named))
         raise GeoError(
             f"geometry.parameters.{unknown[0]}: {geo.name} has no number of that name "
             f"(it defines {offered or 'no DefineNumber'})"
@@ -83,7 +96,7 @@ def mesh_geo(geo: str | Path, parameters: dict[str, float] | None = None,
             gmsh.option.setNumber("General.Terminal", 0)
             # DefineNumber[..., Name "Parameters/x"] takes its value from the ONELAB
             # parameter of that name; DefineConstant and plain reads from the parser's number
-            onelab = dict(_NAMED.findall(geo.read_text()))
+            onelab = onelab_names(geo.read_text())
             for k, v in parameters.items():
                 gmsh.parser.setNumber(k, [float(v)])
                 if k in onelab:

@@ -250,3 +250,137 @@ voltage_V = {case["loading"]["voltage_V"]}
     with open(folder / "bilayer.msh", "ab") as f:
         f.write(b"\n")
     assert case_hash(resolve_case(load_case(folder / "case.toml"))) != h1
+
+
+@pytest.mark.parametrize("cell_type", ["tetra10", "wedge15"])
+def test_uniform_refinement_keeps_geometry_and_the_patch_test(tmp_path, cell_type):
+    """Every cell split in eight: the volume and each face set's area are the parent's, the
+    node count is that of the halved mesh, and the homogeneous state is still exact."""
+    from solver.fem.assembly import Assembler, Region
+    from solver.fem.refine import refine_uniform
+    from solver.material import preset
+
+    path = _unit_cube_mesh(cell_type, tmp_path)
+    am = mesh_case.read_actuator_mesh(path)
+    fine, sets = refine_uniform(am.mesh, am.sets)
+    assert fine.n_elements == 8 * am.mesh.n_elements
+    law = preset("silicone")
+
+    def volume(m):
+        return Assembler(m, {k: Region(v, law, np.zeros(3)) for k, v in m.regions.items()}).dV.sum()
+
+    assert volume(fine) == pytest.approx(volume(am.mesh), rel=1e-12)
+    for name, bs in am.sets.items():
+        assert sets[name].area_mm2(fine.points) == pytest.approx(bs.area_mm2(am.mesh.points))
+    # no duplicate nodes: every node is used, and shared faces were merged
+    assert len(np.unique(fine.cells)) == fine.n_nodes
+    stretch = 1.15
+    case = {
+        "problem": "mesh", "geometry": {"mesh_file": str(path)},
+        "regions": {"body": {"material": "silicone"}},
+        "boundary": [{"set": "x0", "fix": ["x"]}, {"set": "y0", "fix": ["y"]},
+                     {"set": "z0", "fix": ["z"]},
+                     {"set": "x1", "displacement_mm": {"x": stretch - 1.0}}],
+        "point": [{"name": "p", "at_mm": [0.8, 0.3, 0.6]}],
+        "reaction": [{"name": "pull", "set": "x1", "component": "x"}],
+        "loading": {"increments": 1}, "mesh": {"refine": 1},
+    }  # fmt: skip
+    from solver.homogeneous import uniaxial
+
+    r = solve_case(case)
+    hom = uniaxial(law, stretch=[stretch])
+    s = r["steps"][-1]
+    assert r["provenance"]["mesh"]["elements"] == fine.n_elements
+    assert s["p_ux_mm"] == pytest.approx(0.8 * (stretch - 1.0), rel=1e-6)
+    assert s["p_uy_mm"] == pytest.approx(0.3 * (hom.lateral_stretch[0, 0] - 1.0), rel=1e-6)
+    assert s["pull_N"] == pytest.approx(hom.nominal_stress[0], rel=1e-6)
+
+
+GEO = """w = DefineNumber[2, Name "Parameters/width_mm"];
+h = DefineNumber[1, Name "Parameters/height_mm"];
+Point(1) = {0, 0, 0}; Point(2) = {4, 0, 0}; Point(3) = {4, w, 0}; Point(4) = {0, w, 0};
+Line(1) = {1, 2}; Line(2) = {2, 3}; Line(3) = {3, 4}; Line(4) = {4, 1};
+Curve Loop(1) = {1, 2, 3, 4}; Plane Surface(1) = {1};
+Transfinite Curve{1, 3} = 5; Transfinite Curve{2, 4} = 3; Transfinite Surface{1};
+Recombine Surface{1};
+e[] = Extrude {0, 0, h} { Surface{1}; Layers{2}; Recombine; };
+Physical Volume("body") = {e[1]};
+Physical Surface("x0") = {e[5]};
+Physical Surface("x1") = {e[3]};
+"""
+
+
+def test_geo_parameters_change_the_mesh_and_are_cached(tmp_path, monkeypatch):
+    from solver.fem.gmsh_mesh import GeoError, mesh_geo
+
+    pytest.importorskip("gmsh")
+    monkeypatch.setenv("FRDE_MESH_CACHE", str(tmp_path / "cache"))
+    geo = tmp_path / "block.geo"
+    geo.write_text(GEO)
+    meshes = {}
+    for w in (2.0, 3.5):
+        path = mesh_geo(geo, {"width_mm": w, "height_mm": 0.5})
+        m = mesh_case.read_actuator_mesh(path).mesh
+        meshes[w] = path
+        assert m.cell_type == "hexahedron20"
+        assert np.ptp(m.points, axis=0) == pytest.approx([4.0, w, 0.5])  # the parameters
+    assert meshes[2.0] != meshes[3.5]
+    again = mesh_geo(geo, {"width_mm": 2.0, "height_mm": 0.5})
+    assert again == meshes[2.0] and len(list((tmp_path / "cache").glob("*.msh"))) == 2
+    with pytest.raises(GeoError, match=r"geometry.parameters.widht_mm: block.geo has no number"):
+        mesh_geo(geo, {"widht_mm": 2.0})
+    bad = tmp_path / "bad.geo"
+    bad.write_text("Point(1) = {0, 0, 0};\nLine(1) = {1, 7};\n")
+    with pytest.raises(GeoError, match="bad.geo"):
+        mesh_geo(bad, {})
+
+
+def test_check_mesh_reports_the_change_of_each_output(tmp_path):
+    """``frde solve --check-mesh`` on a short cantilever (4 x 2 x 1 mm, a small tip load):
+    the refined mesh is more flexible (a displacement model converges from the stiff side)
+    and stays below beam theory with shear (Timoshenko; the clamp's held Poisson contraction
+    only stiffens); the change is reported and warned about; round-off outputs are not."""
+    import json
+    import subprocess
+    import sys
+
+    pytest.importorskip("gmsh")
+    (tmp_path / "block.geo").write_text(GEO)
+    (tmp_path / "case.toml").write_text("""problem = "mesh"
+[geometry]
+geo_file = "block.geo"
+[regions.body]
+material = "silicone"
+[[boundary]]
+set = "x0"
+fix = ["x", "y", "z"]
+[[boundary]]
+set = "x1"
+force_N = {z = 0.00005}
+[[point]]
+name = "end"
+at_mm = [4.0, 1.0, 0.5]
+[loading]
+increments = 1
+""")
+    proc = subprocess.run(
+        [sys.executable, "-m", "service.cli", "solve", "case.toml", "--json", "r.json",
+         "--check-mesh"], cwd=tmp_path, capture_output=True, text=True, timeout=300,
+        env={**__import__("os").environ, "FRDE_MESH_CACHE": str(tmp_path / "cache")},
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    r = json.loads((tmp_path / "r.json").read_text())
+    check = r["mesh_check"]
+    assert check["dofs"]["refined"] > 4 * check["dofs"]["mesh"]
+    assert set(check["outputs"]) >= {"end_uz_mm", "end_ux_mm"}
+    out = check["outputs"]["end_uz_mm"]
+    mu = 2 * (0.1278 + 0.00139)
+    K = 100 * mu
+    E = 9 * K * mu / (3 * K + mu)
+    F, L, w, h = 5e-5, 4.0, 2.0, 1.0
+    beam = F * L**3 / (3 * E * w * h**3 / 12) + F * L / (5 / 6 * mu * w * h)
+    assert 0 < out["coarse"] < out["fine"] < beam
+    assert out["relative_change"] == pytest.approx((out["fine"] - out["coarse"]) / out["fine"])
+    assert any("end_uz_mm changes by" in w for w in check["warnings"])
+    assert not any("end_uy_mm" in w for w in check["warnings"])  # zero but for round-off
+    assert "end_uz_mm" in proc.stderr and "DOFs" in proc.stderr
