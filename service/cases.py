@@ -82,8 +82,24 @@ def check_cost(case: BaseModel, limits: Limits) -> None:
         raise CostError(errors)
 
 
-def prepare(data: Any, limits: Limits) -> Prepared:
-    """Validate (CaseError), resolve, bound (CostError) and hash one case."""
-    case = resolve(parse_case(data))
+def prepare(data: Any, limits: Limits, meshes: Any = None) -> Prepared:
+    """Validate (CaseError), resolve, bound (CostError) and hash one case. ``meshes`` (a
+    ``service.meshes.MeshStore``) binds ``geometry.mesh_id`` to the uploaded file."""
+    from service.meshes import bind
+
+    if isinstance(data, BaseModel) and getattr(data, "problem", None) == "mesh":
+        data = data.model_dump(mode="json", exclude_none=True)
+    try:
+        data = bind(data, meshes)
+    except LookupError as exc:
+        field, _, message = str(exc).partition(": ")
+        raise CaseError([{"field": field, "message": message}]) from None
+    case = parse_case(data)
+    try:
+        case = resolve(case)
+    except ValueError as exc:  # a mesh case whose file cannot be used (named in the message)
+        if getattr(case, "problem", None) != "mesh" or isinstance(exc, CaseError):
+            raise
+        raise CaseError([{"field": "geometry", "message": str(exc)}]) from None
     check_cost(case, limits)
     return Prepared(case=case.model_dump(mode="json"), hash=case_hash(case))

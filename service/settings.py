@@ -37,6 +37,7 @@ class Limits:
     max_increments: int = 200  # loading.increments (422)
     max_substeps: int = 5_000  # solver.max_substeps (422)
     max_study_cases: int = 500  # cases one study may expand into (422)
+    max_mesh_bytes: int = 32 * 1024 * 1024  # an uploaded mesh or .geo file (413)
 
 
 @dataclass(frozen=True)

@@ -260,16 +260,25 @@ class MeshGeometry(_Spec):
     mesh_size_factor: float = Field(
         1.0, gt=0.0, le=10.0, description=".geo: gmsh's Mesh.MeshSizeFactor (0.5 = finer)"
     )
+    mesh_id: str | None = Field(
+        None,
+        pattern=r"^[0-9a-f]{64}$",
+        description="over HTTP: a mesh or .geo uploaded with POST /v1/meshes (its id)",
+    )
     mesh_sha256: str | None = Field(
         None, description="filled in by frde: the content hash of the mesh (or .geo) file"
     )
 
     @model_validator(mode="after")
     def _one_source(self) -> MeshGeometry:
-        if bool(self.mesh_file) == bool(self.geo_file):
-            raise ValueError("give exactly one of geometry.mesh_file, geometry.geo_file")
-        if self.parameters and not self.geo_file:
-            raise ValueError("geometry.parameters are for a geometry.geo_file")
+        if self.mesh_file and self.geo_file:
+            raise ValueError("give one of geometry.mesh_file, geometry.geo_file, not both")
+        if not (self.mesh_file or self.geo_file or self.mesh_id):
+            raise ValueError(
+                "give geometry.mesh_file or geometry.geo_file (over HTTP: geometry.mesh_id)"
+            )
+        if self.parameters and self.mesh_file:
+            raise ValueError("geometry.parameters are for a geometry.geo_file, not a mesh_file")
         return self
 
 

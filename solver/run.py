@@ -37,6 +37,11 @@ def resolve_case(case: Any):
     case = parse_case(case)
     if case.problem == "mesh":  # the mesh file's content is part of the case (and its hash)
         geo = case.geometry
+        if not (geo.mesh_file or geo.geo_file):
+            raise mesh_case.MeshInputError(
+                f"geometry.mesh_id {geo.mesh_id[:12]}...: an uploaded mesh is bound to its file "
+                "by the frde service that holds it; locally, name the file (geometry.mesh_file)"
+            )
         key, source = ("mesh_file", geo.mesh_file) if geo.mesh_file else ("geo_file", geo.geo_file)
         if not Path(source).is_file():
             raise mesh_case.MeshInputError(f"geometry.{key}: {source}: no such file")

@@ -11,7 +11,7 @@ from fastapi import FastAPI
 from fastapi.openapi.utils import get_openapi
 from pydantic import TypeAdapter
 
-from service.api import health, jobs, problems, studies
+from service.api import health, jobs, meshes, problems, studies
 from service.api.middleware import BearerAuth, BodyLimit
 from service.settings import Settings
 from service.store import Store
@@ -78,10 +78,14 @@ def create_app(settings: Settings | None = None, store: Store | None = None) -> 
     app.state.settings = settings
     app.state.store = store
     problems.install(app)
-    for router in (jobs.router, studies.router, health.router):
+    for router in (jobs.router, studies.router, meshes.router, health.router):
         app.include_router(router, prefix="/v1")
     app.include_router(health.router)  # /healthz at the root too, for probes
-    app.add_middleware(BodyLimit, limit=settings.limits.max_body_bytes)
+    app.add_middleware(
+        BodyLimit,
+        limit=settings.limits.max_body_bytes,
+        per_path={"/v1/meshes": settings.limits.max_mesh_bytes},
+    )
     app.add_middleware(BearerAuth, token=settings.token)  # outermost: before the body is read
     app.openapi = _openapi(app)
     return app

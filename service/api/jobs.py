@@ -92,10 +92,16 @@ def submission_problems(settings: Settings) -> Iterator[None]:
         raise Problem(503, str(exc)) from None
 
 
+def mesh_store(settings: Settings):
+    from service.meshes import MeshStore
+
+    return MeshStore(settings.data / "meshes")
+
+
 def _submit(store: Store, settings: Settings, data: Any, key: str | None) -> tuple[Job, bool]:
     with submission_problems(settings):
         try:
-            prepared = prepare(data, settings.limits)
+            prepared = prepare(data, settings.limits, mesh_store(settings))
         except CaseError as exc:
             raise case_problem(exc) from None
         return store.submit(

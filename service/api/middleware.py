@@ -34,19 +34,22 @@ class BearerAuth:
 
 
 class BodyLimit:
-    """Read at most ``limit`` bytes of a body (by Content-Length or while streaming), else 413."""
+    """Read at most ``limit`` bytes of a body (by Content-Length or while streaming), else 413;
+    ``per_path`` gives other limits to some paths (e.g. mesh uploads)."""
 
-    def __init__(self, app, limit: int):
+    def __init__(self, app, limit: int, per_path: dict[str, int] | None = None):
         self.app = app
-        self.limit = limit
+        self.default = limit
+        self.per_path = per_path or {}
 
     async def __call__(self, scope, receive, send):
         if scope["type"] != "http":
             return await self.app(scope, receive, send)
+        limit = self.per_path.get(scope["path"].rstrip("/"), self.default)
         headers = dict(scope["headers"])
         length = headers.get(b"content-length")
-        if length is not None and (not length.isdigit() or int(length) > self.limit):
-            return await self._reject(scope, receive, send)
+        if length is not None and (not length.isdigit() or int(length) > limit):
+            return await self._reject(scope, receive, send, limit)
         if scope["method"] in ("GET", "HEAD", "DELETE", "OPTIONS") and length is None:
             return await self.app(scope, receive, send)
         body, more = b"", True
@@ -56,8 +59,8 @@ class BodyLimit:
                 return
             body += message.get("body", b"")
             more = message.get("more_body", False)
-            if len(body) > self.limit:
-                return await self._reject(scope, receive, send)
+            if len(body) > limit:
+                return await self._reject(scope, receive, send, limit)
         replayed = False
 
         async def replay():
@@ -69,10 +72,10 @@ class BodyLimit:
 
         await self.app(scope, replay, send)
 
-    async def _reject(self, scope, receive, send):
+    async def _reject(self, scope, receive, send, limit: int):
         response = problem_response(
             413,
             instance=scope["path"],
-            detail=f"the request body is larger than this server's limit of {self.limit} bytes",
+            detail=f"the request body is larger than this server's limit of {limit} bytes",
         )
         await response(scope, receive, send)

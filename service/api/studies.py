@@ -19,6 +19,7 @@ from service.api.jobs import (
     IdempotencyKey,
     case_problem,
     json_body,
+    mesh_store,
     submission_problems,
 )
 from service.api.problems import Problem, responses
@@ -81,7 +82,7 @@ def _submit(store: Store, settings: Settings, data: Any, key: str | None):
     with submission_problems(settings):
         for i, ex in enumerate(expanded):
             try:
-                p = prepare(ex.case, settings.limits)
+                p = prepare(ex.case, settings.limits, mesh_store(settings))
             except CaseError as exc:
                 raise case_problem(exc, prefix=f"cases[{i}].") from None
             prepared.append((p.case, p.hash))

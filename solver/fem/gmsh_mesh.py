@@ -110,7 +110,7 @@ def mesh_geo(geo: str | Path, parameters: dict[str, float] | None = None,
             except Exception as exc:  # noqa: BLE001 - gmsh raises plain Exceptions
                 last = gmsh.logger.getLastError() if hasattr(gmsh, "logger") else ""
                 raise GeoError(f"{geo.name}: gmsh cannot mesh it: {last or exc}") from None
-            if not gmsh.model.mesh.getElements(3)[0]:
+            if len(gmsh.model.mesh.getElements(3)[0]) == 0:
                 raise GeoError(f"{geo.name}: gmsh made no volume elements (is there a Volume?)")
             gmsh.option.setNumber("Mesh.MshFileVersion", 4.1)
             fd, tmp = tempfile.mkstemp(prefix=f".{out.stem}.", suffix=".msh", dir=out.parent)

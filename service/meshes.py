@@ -1,0 +1,166 @@
+"""Uploaded meshes: content-addressed files under ``<data>/meshes``, validated on upload.
+
+A mesh (gmsh ``.msh``, ``.vtu``, ``.vtk``, ``.inp``, ``.med``) must read as a volume mesh frde
+can solve (one supported cell type, no inverted cells); a ``.geo`` must not reach outside gmsh
+(no ``SystemCall``, ``Include``, ``Merge``, file output...) and must mesh. Each is stored once
+as ``<sha256><suffix>`` with ``<sha256>.json`` beside it (what it holds: cells, regions,
+boundary sets), both written temp-then-rename. Jobs and studies name it by
+``geometry.mesh_id``; ``bind`` replaces that id by the stored file's path, and a path given
+over HTTP is refused (no request names a file on the server).
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import json
+import os
+import re
+import tempfile
+from pathlib import Path
+from typing import Any
+
+MESH_SUFFIXES = (".msh", ".vtu", ".vtk", ".inp", ".med")
+GEO_SUFFIX = ".geo"
+# .geo statements that reach the file system or the shell, or stop the process
+GEO_FORBIDDEN = re.compile(
+    r"\b(SystemCall|NonBlockingSystemCall|OnelabRun|Include|Merge|MergeWithBoundingBox|Save|"
+    r"Print|Printf|Exit|CreateDir|DeleteFile|RenameFile|Sleep|SetName|OptimizeMesh)\b"
+)
+ID = re.compile(r"^[0-9a-f]{64}$")
+
+
+class MeshUploadError(ValueError):
+    """An upload frde cannot use: the message names the file and why."""
+
+
+class MeshStore:
+    def __init__(self, root: str | Path):
+        self.root = Path(root)
+
+    def _files(self, mesh_id: str) -> tuple[Path | None, Path]:
+        meta = self.root / f"{mesh_id}.json"
+        if not ID.match(mesh_id) or not meta.is_file():
+            return None, meta
+        info = json.loads(meta.read_text())
+        return self.root / f"{mesh_id}{info['suffix']}", meta
+
+    def get(self, mesh_id: str) -> dict[str, Any] | None:
+        path, meta = self._files(mesh_id)
+        return json.loads(meta.read_text()) if path is not None and path.is_file() else None
+
+    def path(self, mesh_id: str) -> Path | None:
+        path, _ = self._files(mesh_id)
+        return path if path is not None and path.is_file() else None
+
+    def list(self) -> list[dict[str, Any]]:
+        out = [json.loads(p.read_text()) for p in sorted(self.root.glob("*.json"))]
+        return sorted(out, key=lambda m: m.get("uploaded_at", 0), reverse=True)
+
+    def put(self, filename: str, data: bytes) -> dict[str, Any]:
+        """Validate and store an upload; the same content is stored once (same id)."""
+        name = Path(filename or "").name
+        suffix = Path(name).suffix.lower()
+        if suffix not in (*MESH_SUFFIXES, GEO_SUFFIX):
+            raise MeshUploadError(
+                f"{name or '(no file name)'}: the file name must end in one of "
+                f"{', '.join((*MESH_SUFFIXES, GEO_SUFFIX))}"
+            )
+        sha = hashlib.sha256(data).hexdigest()
+        known = self.get(sha)
+        if known is not None:
+            return known
+        self.root.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{sha}.", suffix=suffix, dir=self.root)
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        try:
+            info = _validate(Path(tmp), name, suffix)
+            info.update({"id": sha, "sha256": sha, "filename": name, "suffix": suffix,
+                         "bytes": len(data), "uploaded_at": _now()})  # fmt: skip
+            os.replace(tmp, self.root / f"{sha}{suffix}")
+            _write_json(self.root / f"{sha}.json", info)
+        finally:
+            Path(tmp).unlink(missing_ok=True)
+        return info
+
+
+def _now() -> float:
+    import time
+
+    return time.time()
+
+
+def _write_json(path: Path, data: dict) -> None:
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    with os.fdopen(fd, "w") as f:
+        json.dump(data, f, indent=2)
+    os.replace(tmp, path)
+
+
+def _validate(path: Path, name: str, suffix: str) -> dict[str, Any]:
+    """What the file holds; MeshUploadError naming the file when frde cannot use it."""
+    from solver.fem.gmsh_mesh import GeoError, mesh_geo
+    from solver.problems.mesh_case import MeshInputError, read_actuator_mesh
+
+    kind = "geo" if suffix == GEO_SUFFIX else "mesh"
+    mesh_file = path
+    if kind == "geo":
+        try:
+            text = path.read_text()
+        except UnicodeDecodeError:
+            raise MeshUploadError(f"{name}: a .geo file must be text") from None
+        bad = GEO_FORBIDDEN.search(text)
+        if bad:
+            raise MeshUploadError(
+                f"{name}: '{bad[1]}' is not accepted in an uploaded .geo (it reaches files or "
+                "the shell of the server); mesh it yourself and upload the .msh"
+            )
+        try:
+            mesh_file = mesh_geo(path, {})
+        except GeoError as exc:
+            raise MeshUploadError(str(exc).replace(path.name, name)) from None
+    try:
+        am = read_actuator_mesh(mesh_file)
+    except MeshInputError as exc:
+        raise MeshUploadError(str(exc).replace(mesh_file.name, name)) from None
+    m = am.mesh
+    return {
+        "kind": kind,
+        "cell_type": m.cell_type,
+        "elements": int(m.n_elements),
+        "nodes": int(m.n_nodes),
+        "regions": sorted(m.regions),
+        "boundary_sets": sorted(am.sets),
+    }
+
+
+def bind(data: Any, store: MeshStore | None) -> Any:
+    """A case body with ``geometry.mesh_id`` replaced by the stored file (as ``mesh_file`` or
+    ``geo_file``); paths in the body are refused (ValueError naming the field)."""
+    if not isinstance(data, dict) or data.get("problem") != "mesh":
+        return data
+    geo = data.get("geometry")
+    if not isinstance(geo, dict):
+        return data
+    for key in ("mesh_file", "geo_file"):
+        if geo.get(key) is not None:
+            raise LookupError(
+                f"geometry.{key}: the service takes no file paths; upload the file with POST "
+                "/v1/meshes and name it by geometry.mesh_id"
+            )
+    mesh_id = geo.get("mesh_id")
+    if mesh_id is None:
+        return data
+    info = store.get(mesh_id) if store is not None and isinstance(mesh_id, str) else None
+    if info is None:
+        raise LookupError(f"geometry.mesh_id: no uploaded mesh {mesh_id!r} (POST /v1/meshes)")
+    if info["kind"] != "geo" and geo.get("parameters"):
+        raise LookupError(
+            f"geometry.parameters: uploaded mesh {info['filename']} is a mesh, not a .geo: it "
+            "has no parameters"
+        )
+    out = copy.deepcopy(data)
+    key = "geo_file" if info["kind"] == "geo" else "mesh_file"
+    out["geometry"][key] = str(store.path(mesh_id))
+    return out
