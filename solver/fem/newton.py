@@ -1,10 +1,16 @@
-"""Newton-Raphson with load stepping: stages, adaptive increments, limit points.
+"""Newton-Raphson and the load stepping around it: stages, adaptive increments, limit points.
 
-A solve runs a list of stages; each stage ramps its load factor lam from 0 to 1 and reports at
-``n_reports`` equally spaced values, whatever internal increments it needs. An increment that
-fails (no convergence, a non-finite residual, or det F <= 0 anywhere) is cut back; easy ones
-grow. When the increment falls below ``min_increment`` the solve stops with status
-``limit_point`` and keeps every converged report.
+Two pieces. ``StageSystem.newton`` is one Newton solve of the discrete equilibrium
+R(q, lam) = 0 of a stage (at a fixed load factor, or with lam as an extra unknown tied by a
+``constraint``, the arc-length corrector); it returns a ``NewtonResult`` (converged or not,
+iterations, residual norms, the reason). ``solve`` is the stepper: it runs a list of stages;
+each stage ramps its load factor lam from 0 to 1 and reports at ``n_reports`` equally spaced
+values, whatever internal increments it needs. With the default (``continuation =
+"adaptive"``) an increment that fails (no convergence, a non-finite residual, or det F <= 0
+anywhere) is cut back; easy ones grow. When the increment falls below ``min_increment`` the
+solve stops with status ``limit_point`` and keeps every converged report. With
+``continuation = "arc_length"`` the load-driven stages are traced by
+``solver.fem.continuation.trace`` past their limit points instead.
 """
 
 from __future__ import annotations
@@ -59,6 +65,8 @@ class NewtonOptions:
     max_chord_steps: int = 3  # steps with an older factorization before a fresh tangent
     chord_contraction: float = 0.5  # a chord step must cut ||r|| by this factor to be kept
     linear_solver: str | None = None
+    continuation: str = "adaptive"  # "adaptive" | "arc_length" (load-driven stages)
+    max_steps: int = 200  # arc length: converged steps per stage before it stops
 
 
 @dataclass
@@ -84,6 +92,22 @@ class SolveResult:
     linear_solver: str
     timings: dict  # seconds in assembly, linear solves, sparsity patterns
     counts: dict = field(default_factory=dict)  # tangent/residual assemblies, factorizations
+    limit_points: list[Report] = field(default_factory=list)  # arc length: each one passed
+
+
+@dataclass
+class NewtonResult:
+    """The outcome of one Newton solve (``StageSystem.newton``)."""
+
+    converged: bool
+    q: np.ndarray  # (n_red,) the last iterate's reduced unknowns, mm
+    lam: float  # its load factor (moves only under a constraint)
+    iterations: int  # Newton corrections taken
+    u: np.ndarray  # (ndof,) the full displacement of the last iterate, mm
+    r: np.ndarray | None  # (ndof,) its internal force, N (None if it could not be assembled)
+    reason: str  # why not converged ("" when converged)
+    residual_norms: list[float] = field(default_factory=list)  # ||R|| per iterate, N
+    reference: float = 0.0  # the force scale the residual is measured against, N
 
 
 def extrapolate(points: list[tuple[float, np.ndarray]], lam: float) -> np.ndarray:
@@ -97,6 +121,284 @@ def extrapolate(points: list[tuple[float, np.ndarray]], lam: float) -> np.ndarra
                 w *= (lam - lj) / (li - lj)
         out += w * qi
     return out
+
+
+class _Context:
+    """What every stage of one solve shares: the assembler, the options, the linear solver and
+    the work counters (timings, assembly and factorization counts, the Newton history)."""
+
+    def __init__(self, assembler: Assembler, opt: NewtonOptions, should_stop=None):
+        self.assembler = assembler
+        self.opt = opt
+        self.should_stop = should_stop
+        self.lin_name, self.lin_factor = make_linear_solver(opt.linear_solver)
+        self.upper = bool(getattr(self.lin_factor, "takes_upper_triangle", False))
+        self.ndof = assembler.ndof
+        pts = assembler.mesh.points
+        self.length = float(np.linalg.norm(pts.max(axis=0) - pts.min(axis=0)))  # mm
+        self.history: list[dict] = []
+        self.timings = {"assembly_s": 0.0, "linear_solve_s": 0.0, "pattern_s": 0.0}
+        self.counts = {"tangent_assemblies": 0, "residual_assemblies": 0, "factorizations": 0}
+
+    def assemble(self, u_flat, scale, tangent=True, forces=True):
+        t = time.perf_counter()
+        self.counts["tangent_assemblies" if tangent else "residual_assemblies"] += 1
+        try:
+            return self.assembler.assemble(u_flat.reshape(-1, 3), scale, tangent, forces)
+        finally:
+            self.timings["assembly_s"] += time.perf_counter() - t
+
+    def result(self, status, message, reports, limit_points=None) -> SolveResult:
+        return SolveResult(
+            status,
+            message,
+            reports,
+            self.history,
+            self.lin_name,
+            self.timings,
+            self.counts,
+            list(limit_points or []),
+        )
+
+
+class StageSystem:
+    """The discrete equilibrium of one stage in its reduced unknowns q (free dofs and tie
+    columns): R(q, lam) = T^T f_int(u(q, lam), s(lam)) - f_ext(lam), N, with u(q, lam) the full
+    displacement (prescribed values at lam), s the stage's field scale."""
+
+    def __init__(self, ctx: _Context, stage: Stage):
+        self.ctx, self.stage = ctx, stage
+        t0 = time.perf_counter()
+        self.dm = DofMap.build(ctx.ndof, stage.dirichlet, stage.ties, stage.forces)
+        self.pattern = SparsePattern(ctx.assembler.edof, self.dm.red, self.dm.n_red)
+        ctx.timings["pattern_s"] += time.perf_counter() - t0
+        zero = np.zeros(self.dm.n_red)
+        self.moving = bool(np.any(self.state(zero, 1.0) != self.state(zero, 0.0)))
+
+    # ------------------------------------------------------------------ pieces
+    def state(self, q_, lam_):
+        """The full displacement (ndof,) of reduced unknowns q_ at load factor lam_."""
+        uf = self.dm.expand(q_)
+        self.dm.prescribed_values(uf, lam_)
+        return uf
+
+    def reduce_from(self, u_full):
+        """The reduced unknowns of a full displacement (ndof,)."""
+        m = self.dm.red >= 0
+        q = np.zeros(self.dm.n_red)
+        q[self.dm.red[m]] = u_full[m]
+        return q
+
+    def residual(self, q_, lam_):
+        """R(q_, lam_) (n_red,), N (raises NonPositiveJacobian)."""
+        r, _, _ = self.ctx.assemble(self.state(q_, lam_), self.stage.field_scale(lam_), False)
+        return self.dm.reduce(r) - self.dm.external_force(lam_)
+
+    def load_derivative(self, q_, lam_, h: float = 1e-4):
+        """dR/dlam at fixed q (n_red,), N: a central difference in lam, exact (to round-off)
+        for every shipped load: a field enters the internal force squared (s(lam) = lam) and
+        dead loads and prescribed values are linear in lam. For a field alone it equals
+        2 lam times the electric part of the internal force (tests check both)."""
+        return (self.residual(q_, lam_ + h) - self.residual(q_, lam_ - h)) / (2.0 * h)
+
+    def factor(self, Ke):
+        """The factorized reduced tangent of element matrices Ke: a solve(b) function."""
+        ctx = self.ctx
+        t = time.perf_counter()
+        lu = ctx.lin_factor(self.pattern.matrix(Ke, ctx.upper))
+        ctx.counts["factorizations"] += 1
+        ctx.timings["linear_solve_s"] += time.perf_counter() - t
+        return lu
+
+    def back_substitute(self, lu, b):
+        t = time.perf_counter()
+        try:
+            return lu(b)
+        finally:
+            self.ctx.timings["linear_solve_s"] += time.perf_counter() - t
+
+    def line_search(self, q_, dq, lam_, dlam=0.0):
+        """The Newton step (q_ + alpha dq, lam_ + alpha dlam), alpha halved while the step
+        inverts an element or gives a non-finite residual. Returns (alpha, q, lam, u_full, r,
+        r_abs, rr, f_ext) or None."""
+        alpha = 1.0
+        for _ls in range(self.ctx.opt.line_search_steps + 1):
+            q_try, lam_try = q_ + alpha * dq, lam_ + alpha * dlam
+            uf_try = self.state(q_try, lam_try)
+            try:
+                r_t, ra_t, _ = self.ctx.assemble(
+                    uf_try, self.stage.field_scale(lam_try), tangent=False
+                )
+                f_ext = self.dm.external_force(lam_try)
+                rr_t = self.dm.reduce(r_t) - f_ext
+                if np.isfinite(rr_t).all():
+                    return alpha, q_try, lam_try, uf_try, r_t, ra_t, rr_t, f_ext
+            except NonPositiveJacobian:
+                pass
+            alpha *= 0.5
+        return None
+
+    def chord_step(self, q_, dq, lam_, scale, f_ext, nr):
+        """A step with an older factorization, kept only if it cuts the residual by
+        ``chord_contraction``. Returns (q, u_full, r, r_abs, rr) or None."""
+        q_c = q_ + dq
+        try:
+            uf_c = self.state(q_c, lam_)
+            r_c, ra_c, _ = self.ctx.assemble(uf_c, scale, tangent=False)
+        except NonPositiveJacobian:
+            return None
+        rr_c = self.dm.reduce(r_c) - f_ext
+        if np.isfinite(rr_c).all() and np.linalg.norm(rr_c) < self.ctx.opt.chord_contraction * nr:
+            return q_c, uf_c, r_c, ra_c, rr_c
+        return None
+
+    def dirichlet_predictor(self, q_, lam0, lam1):
+        """Linear response of the free unknowns to the change of the prescribed values
+        (and loads) from lam0 to lam1: K dq = -(r(u0) - f_ext(lam1) + K_fp du_p). Without
+        it, a prescribed jump at the boundary inverts the elements next to it."""
+        ctx, dm = self.ctx, self.dm
+        u0 = self.state(q_, lam0)
+        du_p = self.state(np.zeros_like(q_), lam1) - self.state(np.zeros_like(q_), lam0)
+        try:
+            r0, _, Ke0 = ctx.assemble(u0, self.stage.field_scale(lam0))
+        except NonPositiveJacobian:
+            return q_
+        edof = ctx.assembler.edof
+        Kdu = np.einsum("eij,ej->ei", Ke0, du_p[edof])
+        Kdu = np.bincount(edof.ravel(), Kdu.ravel(), minlength=ctx.ndof)
+        rhs = dm.reduce(r0 + Kdu) - dm.external_force(lam1)
+        dq = self.back_substitute(self.factor(Ke0), -rhs)
+        return q_ + dq if np.all(np.isfinite(dq)) else q_
+
+    # ------------------------------------------------------------------ the Newton solve
+    def newton(self, q_start, lam_, constraint=None) -> NewtonResult:
+        """Newton's method on R(q, lam) = 0 from q_start.
+
+        Without ``constraint`` lam is fixed: modified Newton (chord steps on an older
+        factorization while they contract the residual well), a fresh tangent otherwise, a
+        halving line search against inverted elements. With a ``constraint`` (an object with
+        ``correct(q, lam, dq_r, dq_t) -> dlam | None``, e.g. the arc-length sphere) lam is an
+        unknown too: each iteration takes a fresh tangent, the two back-substitutions
+        dq_r = -K^-1 R and dq_t = -K^-1 dR/dlam, and the step dq_r + dlam dq_t with the dlam
+        the constraint picks. Converged: ||R|| <= rtol of the force scale and the next
+        correction <= utol of max |u| (or an increment at round-off)."""
+        ctx, opt, dm, stage = self.ctx, self.ctx.opt, self.dm, self.stage
+        history, length = ctx.history, ctx.length
+        norms: list[float] = []
+
+        def out(ok, q_, its, uf, r, why, lam_out, fref=0.0):
+            return NewtonResult(ok, q_, lam_out, its, uf, r, why, norms, fref)
+
+        scale = stage.field_scale(lam_)
+        f_ext = dm.external_force(lam_)
+        q_ = q_start.copy()
+        uf = self.state(q_, lam_)
+        try:
+            r, r_abs, _ = ctx.assemble(uf, scale, tangent=False)
+        except NonPositiveJacobian as exc:
+            return out(False, q_, 0, uf, None, str(exc), lam_)
+        rr = dm.reduce(r) - f_ext
+        r0 = float(np.linalg.norm(rr))
+        dq_inf = np.inf
+        lu = None  # the factorization in use (of the current or an earlier state)
+        chords = 0  # chord steps taken with it
+        max_chords = opt.max_chord_steps if constraint is None else 0
+        fref = r0
+        for it in range(1, opt.max_iterations + 1):
+            if ctx.should_stop is not None and ctx.should_stop():
+                raise Cancelled("stopped on request")
+            # force scale: the absolute internal-force contributions, the dead loads and the
+            # first residual of the increment (a free film under a field is stress-free in
+            # total, so its internal forces vanish at equilibrium)
+            fref = max(float(np.linalg.norm(dm.reduce(r_abs))), float(np.linalg.norm(f_ext)), r0)
+            nr = float(np.linalg.norm(rr))
+            norms.append(nr)
+            history.append(
+                dict(stage=stage.name, lam=lam_, iteration=it - 1, residual_norm=nr, reference=fref)
+            )
+            log.debug("%s lam=%.6g it=%d |r|=%.3e (ref %.3e)", stage.name, lam_, it - 1, nr, fref)
+            if not np.isfinite(nr):
+                return out(False, q_, it, uf, r, "non-finite residual", lam_, fref)
+            # fail fast: an increment still far from equilibrium after many iterations will
+            # not converge; cutting it back now is cheaper than using every iteration
+            if (it > 8 and nr > 0.1 * fref) or (it > 15 and nr > 1e-4 * fref):
+                why = f"residual still {nr / fref:.1e} of the force scale"
+                return out(False, q_, it, uf, r, why, lam_, fref)
+            # converged on the residual, or on an increment at round-off level
+            dq = None
+            if dq_inf <= 1e-12 * length and nr <= 1e-5 * fref:
+                return out(True, q_, it - 1, uf, r, "", lam_, fref)
+            if nr <= opt.rtol * fref:
+                if lu is None:
+                    return out(True, q_, it - 1, uf, r, "", lam_, fref)
+                # a small residual is not enough where the structure is soft (a free
+                # bilayer bends under tiny net moments): the correction the last
+                # factorization gives for it must also be small against the displacements
+                dq = self.back_substitute(lu, -rr)
+                if float(np.abs(dq).max(initial=0.0)) <= opt.utol * max(
+                    float(np.abs(uf).max(initial=0.0)), 1e-9 * length
+                ):
+                    return out(True, q_, it - 1, uf, r, "", lam_, fref)
+            # modified Newton: keep the factorization while chord steps contract the
+            # residual well (each costs a residual and a back-substitution); else refresh
+            step = None
+            if lu is not None and chords < max_chords:
+                if dq is None:
+                    dq = self.back_substitute(lu, -rr)
+                if np.all(np.isfinite(dq)):
+                    step = self.chord_step(q_, dq, lam_, scale, f_ext, nr)
+                chords += 1
+            if step is None:
+                try:
+                    _, _, Ke = ctx.assemble(uf, scale, forces=False)  # r is known
+                except NonPositiveJacobian as exc:
+                    return out(False, q_, it, uf, r, str(exc), lam_, fref)
+                lu = self.factor(Ke)
+                dq = self.back_substitute(lu, -rr)
+                chords = 0
+                if not np.all(np.isfinite(dq)):
+                    return out(False, q_, it, uf, r, "singular tangent", lam_, fref)
+                dlam = 0.0
+                if constraint is not None:
+                    try:
+                        dq_t = self.back_substitute(lu, -self.load_derivative(q_, lam_))
+                    except NonPositiveJacobian as exc:
+                        return out(False, q_, it, uf, r, str(exc), lam_, fref)
+                    dlam = constraint.correct(q_, lam_, dq, dq_t)
+                    if dlam is None:
+                        why = "the arc-length constraint has no real root"
+                        return out(False, q_, it, uf, r, why, lam_, fref)
+                    dq = dq + dlam * dq_t
+                ls = self.line_search(q_, dq, lam_, dlam)
+                if ls is None:
+                    why = "no admissible Newton step (det F <= 0)"
+                    return out(False, q_, it, uf, r, why, lam_, fref)
+                alpha, q_new, lam_, uf_n, r_n, ra_n, rr_n, f_ext = ls
+                scale = stage.field_scale(lam_)
+                step = (q_new, uf_n, r_n, ra_n, rr_n)
+                log.debug("step length %.3g", alpha)
+                if alpha < 1.0:
+                    lu = None  # a damped step: the next one gets a fresh tangent
+            q_new = step[0]
+            dq_inf = float(np.abs(q_new - q_).max(initial=0.0))
+            q_, uf, r, r_abs, rr = step
+        why = f"no convergence in {opt.max_iterations} iterations"
+        return out(False, q_, opt.max_iterations, uf, r, why, lam_, fref)
+
+    def report(self, q_, lam_, newton_iterations: int, increments: int) -> Report:
+        """The converged state (q_, lam_) as a ``Report`` (one residual assembly)."""
+        uf = self.state(q_, lam_)
+        r_full, _, _ = self.ctx.assemble(uf, self.stage.field_scale(lam_), tangent=False)
+        return Report(
+            stage=self.stage.name,
+            lam=lam_,
+            values=self.stage.values(lam_),
+            u=uf.reshape(-1, 3).copy(),
+            internal_force=r_full,
+            field_scale=self.stage.field_scale(lam_),
+            newton_iterations=newton_iterations,
+            increments=increments,
+        )
 
 
 def solve(*args, **kwargs) -> SolveResult:
@@ -115,291 +417,124 @@ def _solve(
 ) -> SolveResult:
     """Run the stages in order. A stage may be given as a function of the reports so far."""
     opt = options or NewtonOptions()
+    if opt.continuation not in ("adaptive", "arc_length"):
+        raise ValueError(
+            f"continuation must be 'adaptive' or 'arc_length', not {opt.continuation!r}"
+        )
     keep_freed_memory()  # the iterations' large temporaries are reused, not re-faulted
-    lin_name, lin_factor = make_linear_solver(opt.linear_solver)
-    upper = bool(getattr(lin_factor, "takes_upper_triangle", False))
-    ndof = assembler.ndof
-    pts = assembler.mesh.points
-    length = float(np.linalg.norm(pts.max(axis=0) - pts.min(axis=0)))  # mm, for increments
-    u = np.zeros(ndof)
+    ctx = _Context(assembler, opt, should_stop)
+    u = np.zeros(ctx.ndof)
     reports: list[Report] = []
-    history: list[dict] = []
-    timings = {"assembly_s": 0.0, "linear_solve_s": 0.0, "pattern_s": 0.0}
-    counts = {"tangent_assemblies": 0, "residual_assemblies": 0, "factorizations": 0}
-    substeps = 0
-
-    def assemble(u_flat, scale, tangent=True, forces=True):
-        t = time.perf_counter()
-        counts["tangent_assemblies" if tangent else "residual_assemblies"] += 1
-        try:
-            return assembler.assemble(u_flat.reshape(-1, 3), scale, tangent, forces)
-        finally:
-            timings["assembly_s"] += time.perf_counter() - t
-
+    limit_points: list[Report] = []
+    substeps = [0]
     for stage_or_fn in stages:
         stage = stage_or_fn if isinstance(stage_or_fn, Stage) else stage_or_fn(reports)
-        t0 = time.perf_counter()
-        dm = DofMap.build(ndof, stage.dirichlet, stage.ties, stage.forces)
-        pattern = SparsePattern(assembler.edof, dm.red, dm.n_red)
-        timings["pattern_s"] += time.perf_counter() - t0
-        m = dm.red >= 0
-        q = np.zeros(dm.n_red)
-        q[dm.red[m]] = u[m]
+        system = StageSystem(ctx, stage)
+        q = system.reduce_from(u)
+        if opt.continuation == "arc_length" and not system.moving:
+            from solver.fem.continuation import trace
 
-        def state(q_, lam_, dm=dm):
-            uf = dm.expand(q_)
-            dm.prescribed_values(uf, lam_)
-            return uf
+            out = trace(system, q, reports, limit_points, on_report)
+        else:
+            out = _adaptive(system, q, reports, on_report, substeps)
+        if out.status != "completed":
+            return ctx.result(out.status, out.message, reports, limit_points)
+        u = system.state(out.q, out.lam)
+        if out.message and out.stop:  # arc length ended the path before lam = 1
+            return ctx.result("completed", out.message, reports, limit_points)
+    return ctx.result("completed", "", reports, limit_points)
 
-        def line_search(q_, dq, lam_, scale, f_ext, dm=dm):
-            """The Newton step q_ + alpha dq, alpha halved while the step inverts an element or
-            gives a non-finite residual. Returns (alpha, q, u_full, r, r_abs, rr) or None."""
-            alpha = 1.0
-            for _ls in range(opt.line_search_steps + 1):
-                q_try = q_ + alpha * dq
-                uf_try = state(q_try, lam_)
-                try:
-                    r_t, ra_t, _ = assemble(uf_try, scale, tangent=False)
-                    rr_t = dm.reduce(r_t) - f_ext
-                    if np.isfinite(rr_t).all():
-                        return alpha, q_try, uf_try, r_t, ra_t, rr_t
-                except NonPositiveJacobian:
-                    pass
-                alpha *= 0.5
-            return None
 
-        def chord_step(q_, dq, lam_, scale, f_ext, nr, dm=dm):
-            """A step with an older factorization, kept only if it cuts the residual by
-            ``chord_contraction``. Returns (q, u_full, r, r_abs, rr) or None."""
-            q_c = q_ + dq
-            try:
-                uf_c = state(q_c, lam_)
-                r_c, ra_c, _ = assemble(uf_c, scale, tangent=False)
-            except NonPositiveJacobian:
-                return None
-            rr_c = dm.reduce(r_c) - f_ext
-            if np.isfinite(rr_c).all() and np.linalg.norm(rr_c) < opt.chord_contraction * nr:
-                return q_c, uf_c, r_c, ra_c, rr_c
-            return None
+@dataclass
+class StageOutcome:
+    """How a stepper left a stage: its status and message, the last converged state and
+    whether the path ended there (arc length: it returned to lam = 0 or used max_steps)."""
 
-        def dirichlet_predictor(q_, lam0, lam1, stage=stage, dm=dm, pattern=pattern):
-            """Linear response of the free unknowns to the change of the prescribed values
-            (and loads) from lam0 to lam1: K dq = -(r(u0) - f_ext(lam1) + K_fp du_p). Without
-            it, a prescribed jump at the boundary inverts the elements next to it."""
-            u0 = state(q_, lam0)
-            du_p = state(np.zeros_like(q_), lam1) - state(np.zeros_like(q_), lam0)
-            try:
-                r0, _, Ke0 = assemble(u0, stage.field_scale(lam0))
-            except NonPositiveJacobian:
-                return q_
-            Kdu = np.einsum("eij,ej->ei", Ke0, du_p[assembler.edof])
-            Kdu = np.bincount(assembler.edof.ravel(), Kdu.ravel(), minlength=ndof)
-            rhs = dm.reduce(r0 + Kdu) - dm.external_force(lam1)
-            t = time.perf_counter()
-            dq = lin_factor(pattern.matrix(Ke0, upper))(-rhs)
-            counts["factorizations"] += 1
-            timings["linear_solve_s"] += time.perf_counter() - t
-            return q_ + dq if np.all(np.isfinite(dq)) else q_
+    status: str
+    message: str
+    q: np.ndarray
+    lam: float
+    stop: bool = False
 
-        def newton(q_start, lam_, stage=stage, dm=dm, pattern=pattern):
-            """Returns (ok, q, iterations, u_full, r_full, reason)."""
-            scale = stage.field_scale(lam_)
-            f_ext = dm.external_force(lam_)
-            q_ = q_start.copy()
-            uf = state(q_, lam_)
-            try:
-                r, r_abs, _ = assemble(uf, scale, tangent=False)
-            except NonPositiveJacobian as exc:
-                return False, q_, 0, uf, None, str(exc)
-            rr = dm.reduce(r) - f_ext
-            r0 = float(np.linalg.norm(rr))
-            dq_inf = np.inf
-            lu = None  # the factorization in use (of the current or an earlier state)
-            chords = 0  # chord steps taken with it
-            for it in range(1, opt.max_iterations + 1):
-                if should_stop is not None and should_stop():
-                    raise Cancelled("stopped on request")
-                # force scale: the absolute internal-force contributions, the dead loads and the
-                # first residual of the increment (a free film under a field is stress-free in
-                # total, so its internal forces vanish at equilibrium)
-                fref = max(
-                    float(np.linalg.norm(dm.reduce(r_abs))), float(np.linalg.norm(f_ext)), r0
+
+def _adaptive(
+    system: StageSystem,
+    q: np.ndarray,
+    reports: list[Report],
+    on_report: Callable[[Report], None] | None,
+    substeps: list[int],
+) -> StageOutcome:
+    """Adaptive load stepping of one stage: increments grow on easy steps and are cut on
+    failures; predictors extrapolate the converged path (or, when prescribed values move, the
+    linear Dirichlet predictor)."""
+    opt, stage = system.ctx.opt, system.stage
+    lam = 0.0
+    base = 1.0 / stage.n_reports
+    dlam = base
+    path: list[tuple[float, np.ndarray]] = [(0.0, q.copy())]  # converged (lam, q) of this stage
+    its_since_report = 0
+    incs_since_report = 0
+    for k in range(1, stage.n_reports + 1):
+        target = k / stage.n_reports
+        while lam < target - 1e-12:
+            substeps[0] += 1
+            if substeps[0] > opt.max_substeps:
+                msg = (
+                    f"more than {opt.max_substeps} increments in stage {stage.name!r} "
+                    f"(stopped at load factor {lam:.4g})"
                 )
-                nr = float(np.linalg.norm(rr))
-                history.append(
-                    dict(
-                        stage=stage.name,
-                        lam=lam_,
-                        iteration=it - 1,
-                        residual_norm=nr,
-                        reference=fref,
-                    )
-                )
-                log.debug(
-                    "%s lam=%.6g it=%d |r|=%.3e (ref %.3e)", stage.name, lam_, it - 1, nr, fref
-                )
-                if not np.isfinite(nr):
-                    return False, q_, it, uf, r, "non-finite residual"
-                # fail fast: an increment still far from equilibrium after many iterations will
-                # not converge; cutting it back now is cheaper than using every iteration
-                if (it > 8 and nr > 0.1 * fref) or (it > 15 and nr > 1e-4 * fref):
-                    return (
-                        False,
-                        q_,
-                        it,
-                        uf,
-                        r,
-                        f"residual still {nr / fref:.1e} of the force scale",
-                    )
-                # converged on the residual, or on an increment at round-off level
-                dq = None
-                if dq_inf <= 1e-12 * length and nr <= 1e-5 * fref:
-                    return True, q_, it - 1, uf, r, ""
-                if nr <= opt.rtol * fref:
-                    if lu is None:
-                        return True, q_, it - 1, uf, r, ""
-                    # a small residual is not enough where the structure is soft (a free
-                    # bilayer bends under tiny net moments): the correction the last
-                    # factorization gives for it must also be small against the displacements
-                    t = time.perf_counter()
-                    dq = lu(-rr)
-                    timings["linear_solve_s"] += time.perf_counter() - t
-                    if float(np.abs(dq).max(initial=0.0)) <= opt.utol * max(
-                        float(np.abs(uf).max(initial=0.0)), 1e-9 * length
-                    ):
-                        return True, q_, it - 1, uf, r, ""
-                # modified Newton: keep the factorization while chord steps contract the
-                # residual well (each costs a residual and a back-substitution); else refresh
-                step = None
-                if lu is not None and chords < opt.max_chord_steps:
-                    if dq is None:
-                        t = time.perf_counter()
-                        dq = lu(-rr)
-                        timings["linear_solve_s"] += time.perf_counter() - t
-                    if np.all(np.isfinite(dq)):
-                        step = chord_step(q_, dq, lam_, scale, f_ext, nr)
-                    chords += 1
-                if step is None:
-                    try:
-                        _, _, Ke = assemble(uf, scale, forces=False)  # r is known
-                    except NonPositiveJacobian as exc:
-                        return False, q_, it, uf, r, str(exc)
-                    t = time.perf_counter()
-                    lu = lin_factor(pattern.matrix(Ke, upper))
-                    counts["factorizations"] += 1
-                    dq = lu(-rr)
-                    timings["linear_solve_s"] += time.perf_counter() - t
-                    chords = 0
-                    if not np.all(np.isfinite(dq)):
-                        return False, q_, it, uf, r, "singular tangent"
-                    ls = line_search(q_, dq, lam_, scale, f_ext)
-                    if ls is None:
-                        return False, q_, it, uf, r, "no admissible Newton step (det F <= 0)"
-                    alpha, *step = ls
-                    log.debug("step length %.3g", alpha)
-                    if alpha < 1.0:
-                        lu = None  # a damped step: the next one gets a fresh tangent
-                q_new = step[0]
-                dq_inf = float(np.abs(q_new - q_).max(initial=0.0))
-                q_, uf, r, r_abs, rr = step
-            return (
-                False,
-                q_,
-                opt.max_iterations,
-                uf,
-                r,
-                f"no convergence in {opt.max_iterations} iterations",
-            )
-
-        zero = np.zeros(dm.n_red)
-        moving = bool(np.any(state(zero, 1.0) != state(zero, 0.0)))
-        lam = 0.0
-        base = 1.0 / stage.n_reports
-        dlam = base
-        path: list[tuple[float, np.ndarray]] = [(0.0, q.copy())]  # converged (lam, q) of this stage
-        its_since_report = 0
-        incs_since_report = 0
-        for k in range(1, stage.n_reports + 1):
-            target = k / stage.n_reports
-            while lam < target - 1e-12:
-                substeps += 1
-                if substeps > opt.max_substeps:
-                    return SolveResult(
-                        "failed",
-                        f"more than {opt.max_substeps} increments in stage {stage.name!r} "
-                        f"(stopped at load factor {lam:.4g})",
-                        reports,
-                        history,
-                        lin_name,
-                        timings,
-                        counts,
-                    )
-                lam_try = min(lam + dlam, target)
-                if target - lam_try < 1e-3 * base:
-                    lam_try = target
-                # prescribed displacements that move: the linear (Dirichlet) predictor from the
-                # converged state; loads and fields only: extrapolate the converged path (in
-                # lam**2 when the response is even in lam)
-                if moving:
-                    q_pred = dirichlet_predictor(q, lam, lam_try)
-                elif len(path) > 1:
-                    pts = path[-opt.predictor_points :]
-                    if stage.even_in_lam:
-                        q_pred = extrapolate([(lv**2, qv) for lv, qv in pts], lam_try**2)
-                    else:
-                        q_pred = extrapolate(pts, lam_try)
+                return StageOutcome("failed", msg, q, lam)
+            lam_try = min(lam + dlam, target)
+            if target - lam_try < 1e-3 * base:
+                lam_try = target
+            # prescribed displacements that move: the linear (Dirichlet) predictor from the
+            # converged state; loads and fields only: extrapolate the converged path (in
+            # lam**2 when the response is even in lam)
+            if system.moving:
+                q_pred = system.dirichlet_predictor(q, lam, lam_try)
+            elif len(path) > 1:
+                pts = path[-opt.predictor_points :]
+                if stage.even_in_lam:
+                    q_pred = extrapolate([(lv**2, qv) for lv, qv in pts], lam_try**2)
                 else:
-                    q_pred = q
-                ok, q_new, its, uf, r, why = newton(q_pred, lam_try)
-                its_since_report += its
-                if not ok and q_pred is not q:  # retry without the predictor before cutting
-                    ok, q_new, its2, uf, r, why = newton(q, lam_try)
-                    its_since_report += its2
-                    its += its2
-                if ok:
-                    log.info("%s: lam %.6g converged in %d iterations", stage.name, lam_try, its)
-                    q, lam = q_new, lam_try
-                    path.append((lam, q))
-                    incs_since_report += 1
-                    if its <= opt.easy_iterations:
-                        dlam = min(dlam * opt.grow, base)
-                else:
-                    dlam *= opt.cut
-                    log.info(
-                        "%s: lam %.6g failed (%s); increment cut to %.3g",
-                        stage.name,
-                        lam_try,
-                        why,
-                        dlam,
+                    q_pred = extrapolate(pts, lam_try)
+            else:
+                q_pred = q
+            res = system.newton(q_pred, lam_try)
+            its = res.iterations
+            its_since_report += its
+            if not res.converged and q_pred is not q:  # retry without the predictor first
+                res = system.newton(q, lam_try)
+                its_since_report += res.iterations
+                its += res.iterations
+            if res.converged:
+                log.info("%s: lam %.6g converged in %d iterations", stage.name, lam_try, its)
+                q, lam = res.q, lam_try
+                path.append((lam, q))
+                incs_since_report += 1
+                if its <= opt.easy_iterations:
+                    dlam = min(dlam * opt.grow, base)
+            else:
+                dlam *= opt.cut
+                log.info(
+                    "%s: lam %.6g failed (%s); increment cut to %.3g",
+                    stage.name,
+                    lam_try,
+                    res.reason,
+                    dlam,
+                )
+                if dlam < opt.min_increment:
+                    vals = stage.values(lam)
+                    where = ", ".join(f"{k_}={v:.6g}" for k_, v in vals.items())
+                    msg = (
+                        f"no equilibrium beyond load factor {lam:.6g} of stage {stage.name!r}"
+                        f" ({where}): the increment fell below {opt.min_increment:g}"
+                        f" ({res.reason})"
                     )
-                    if dlam < opt.min_increment:
-                        vals = stage.values(lam)
-                        where = ", ".join(f"{k_}={v:.6g}" for k_, v in vals.items())
-                        return SolveResult(
-                            "limit_point",
-                            f"no equilibrium beyond load factor {lam:.6g} of stage {stage.name!r}"
-                            f" ({where}): the increment fell below {opt.min_increment:g} ({why})",
-                            reports,
-                            history,
-                            lin_name,
-                            timings,
-                            counts,
-                        )
-            uf = state(q, lam)
-            r_full, _, _ = assemble(uf, stage.field_scale(lam), tangent=False)
-            rep = Report(
-                stage=stage.name,
-                lam=lam,
-                values=stage.values(lam),
-                u=uf.reshape(-1, 3).copy(),
-                internal_force=r_full,
-                field_scale=stage.field_scale(lam),
-                newton_iterations=its_since_report,
-                increments=incs_since_report,
-            )
-            reports.append(rep)
-            its_since_report = incs_since_report = 0
-            if on_report is not None:
-                on_report(rep)
-        u = state(q, lam)
-    return SolveResult("completed", "", reports, history, lin_name, timings, counts)
+                    return StageOutcome("limit_point", msg, q, lam)
+        rep = system.report(q, lam, its_since_report, incs_since_report)
+        reports.append(rep)
+        its_since_report = incs_since_report = 0
+        if on_report is not None:
+            on_report(rep)
+    return StageOutcome("completed", "", q, lam)
