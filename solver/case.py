@@ -140,6 +140,14 @@ class SolverSpec(_Spec):
     max_iterations: int = Field(25, ge=2, le=200)
     min_increment_fraction: float = Field(1e-4, gt=0.0, le=0.5)
     max_substeps: int = Field(2000, ge=1, le=100000)
+    continuation: Literal["adaptive", "arc_length"] = Field(
+        "adaptive",
+        description="load-driven stages: 'adaptive' load stepping (stops at a limit point) or "
+        "'arc_length' (the load factor an unknown: traced past limit points)",
+    )
+    max_steps: int = Field(
+        200, ge=1, le=100000, description="arc length: steps per stage before the path stops"
+    )
 
 
 class BilayerGeometry(_Spec):
@@ -237,9 +245,44 @@ class TensileCase(_SingleLayerCase):
     solver: SolverSpec = SolverSpec()
 
 
-Case = Annotated[BilayerCase | PureShearCase | TensileCase, Field(discriminator="problem")]
+class FilmGeometry(_Spec):
+    thickness_mm: float = Field(0.5, gt=0.0, le=1000.0)
+
+
+class FilmPrestretch(_Spec):
+    biaxial: float = Field(
+        1.0, ge=1.0, le=10.0, description="equal-biaxial pre-stretch, then held by a dead load"
+    )
+
+
+class FilmLoading(_Spec):
+    voltage_V: float = Field(10000.0, ge=0.0, le=1e7)
+    increments: int = Field(10, ge=1, le=1000)
+
+
+class FilmCase(_SingleLayerCase):
+    """An equal-biaxial film between compliant electrodes: free, or pre-stretched and held by
+    the equal-biaxial dead load of its pre-stretch; a homogeneous patch (pull-in maps)."""
+
+    problem: Literal["film"] = "film"
+    geometry: FilmGeometry = FilmGeometry()
+    material: VHBMaterialSpec = VHBMaterialSpec()
+    prestretch: FilmPrestretch = FilmPrestretch()
+    loading: FilmLoading = FilmLoading()
+    mesh: MeshSpec | None = None
+    solver: SolverSpec = SolverSpec()
+
+
+Case = Annotated[
+    BilayerCase | PureShearCase | TensileCase | FilmCase, Field(discriminator="problem")
+]
 _ADAPTER: TypeAdapter = TypeAdapter(Case)
-_PROBLEMS = {"bilayer": BilayerCase, "pure_shear": PureShearCase, "tensile": TensileCase}
+_PROBLEMS = {
+    "bilayer": BilayerCase,
+    "pure_shear": PureShearCase,
+    "tensile": TensileCase,
+    "film": FilmCase,
+}
 
 
 def _message(err: dict[str, Any]) -> dict[str, str]:
@@ -255,7 +298,9 @@ def _message(err: dict[str, Any]) -> dict[str, str]:
     return {"field": where, "message": err["msg"]}
 
 
-def parse_case(data: dict[str, Any] | BaseModel) -> BilayerCase | PureShearCase | TensileCase:
+def parse_case(
+    data: dict[str, Any] | BaseModel,
+) -> BilayerCase | PureShearCase | TensileCase | FilmCase:
     """Validate a case given as a dict (TOML/JSON); ``problem`` defaults to "bilayer"."""
     if isinstance(data, BaseModel):
         data = data.model_dump()
@@ -287,7 +332,7 @@ def read_spec_file(path: Path, error: type[ValueError] = CaseError) -> dict[str,
         raise error([{"field": "(file)", "message": f"{path.name}: {exc}"}]) from None
 
 
-def load_case(path: str | Path) -> BilayerCase | PureShearCase | TensileCase:
+def load_case(path: str | Path) -> BilayerCase | PureShearCase | TensileCase | FilmCase:
     """Read and validate a TOML (or .json) case file."""
     path = Path(path)
     if not path.is_file():

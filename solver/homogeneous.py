@@ -16,7 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import minimize_scalar
+from scipy.optimize import brentq, minimize_scalar
 
 from solver.material import FiberDE
 
@@ -221,59 +221,80 @@ class PullInResult:
         return self.field_V_per_mm * np.sqrt(mat.eps / mat.shear_modulus)
 
 
-def biaxial_field(mat: FiberDE, stretch) -> tuple[np.ndarray, np.ndarray]:
-    """Nominal field E3 (n,) V/mm holding a free film at equal-biaxial ``stretch`` (n,).
+def biaxial_field(mat: FiberDE, stretch, prestretch: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """Nominal field E3 (n,) V/mm holding a film at equal-biaxial ``stretch`` (n,).
 
-    F = diag(l, l, l3) with sigma33 = 0 and zero mean in-plane stress m = (sigma11 + sigma22)/2
-    (for an isotropic film this is the free film; for a fibre pair it is the equal-biaxial
-    state with zero mean in-plane stress). sigma is exactly quadratic in E, so
-    sigma(F, E3) = a(F) + E3^2 b(F): eliminating E3^2 leaves one equation in l3,
-    h(l3) = m_a b33 - a33 m_b = 0, solved by bisection in log l3 (robust however stiff the
-    volumetric term is), then E3^2 = -a33 / b33. Returns (E3, l3); E3 is nan where no real
-    field exists (E3^2 < 0, e.g. stretch < 1).
+    F = diag(l, l, l3) with sigma33 = 0 and a mean in-plane stress m = (sigma11 + sigma22)/2
+    that balances a dead load: zero for the free film (``prestretch`` = 1), else the
+    equal-biaxial dead load that holds the film at ``prestretch`` without a field (a constant
+    nominal stress P, so m = P / (l l3)). For an isotropic film this is the free (or
+    dead-loaded) film; for a fibre pair it is the equal-biaxial state with that mean in-plane
+    stress. sigma is exactly quadratic in E, so sigma(F, E3) = a(F) + E3^2 b(F): eliminating
+    E3^2 leaves one equation in l3, h(l3) = (m_a - m) b33 - a33 m_b = 0, solved by bisection in
+    log l3 (robust however stiff the volumetric term is), then E3^2 = -a33 / b33. b is taken
+    from a field of the size sqrt(mu / eps), where the electric stress is of the order of the
+    elastic one (a unit field would leave b to the round-off of a). Returns (E3, l3); E3 is
+    nan where no real field exists (E3^2 < 0, e.g. stretch < prestretch).
     """
     lam = _as_stretch(stretch)
-    e3 = np.array([0.0, 0.0, 1.0])
+    if not prestretch >= 1.0:
+        raise ValueError(f"prestretch (= {prestretch}) must be >= 1")
+    s_ref = float(np.sqrt(mat.shear_modulus / mat.eps))  # V/mm
+    e3 = np.array([0.0, 0.0, s_ref])
 
-    def parts(l3):
-        F = np.zeros((len(lam), 3, 3))
-        F[:, 0, 0] = F[:, 1, 1] = lam
+    def parts(lam_, l3):
+        F = np.zeros((len(lam_), 3, 3))
+        F[:, 0, 0] = F[:, 1, 1] = lam_
         F[:, 2, 2] = l3
         a = mat.cauchy(F)
-        b = mat.cauchy(F, e3) - a
+        b = (mat.cauchy(F, e3) - a) / s_ref**2
         return a, b
 
-    def h(l3):
-        a, b = parts(l3)
-        ma, mb = 0.5 * (a[:, 0, 0] + a[:, 1, 1]), 0.5 * (b[:, 0, 0] + b[:, 1, 1])
-        return ma * b[:, 2, 2] - a[:, 2, 2] * mb
+    def bisect(h, lam_):
+        lo, hi = np.log(lam_**-2 / 8), np.log(8 * lam_**-2)
+        hlo = h(np.exp(lo))
+        for _ in range(64):
+            mid = 0.5 * (lo + hi)
+            hm = h(np.exp(mid))
+            same = np.sign(hm) == np.sign(hlo)
+            lo, hlo = np.where(same, mid, lo), np.where(same, hm, hlo)
+            hi = np.where(same, hi, mid)
+        return np.exp(0.5 * (lo + hi))
 
-    lo, hi = np.log(lam**-2 / 8), np.log(8 * lam**-2)
-    hlo = h(np.exp(lo))
-    for _ in range(64):
-        mid = 0.5 * (lo + hi)
-        hm = h(np.exp(mid))
-        same = np.sign(hm) == np.sign(hlo)
-        lo, hlo = np.where(same, mid, lo), np.where(same, hm, hlo)
-        hi = np.where(same, hi, mid)
-    l3 = np.exp(0.5 * (lo + hi))
-    a, b = parts(l3)
+    P = 0.0  # MPa, the nominal dead stress (force per reference edge area)
+    if prestretch > 1.0:
+        lp = np.array([prestretch])
+        l3p = bisect(lambda l3: parts(lp, l3)[0][:, 2, 2], lp)
+        a = parts(lp, l3p)[0]
+        P = float(0.5 * (a[0, 0, 0] + a[0, 1, 1]) * prestretch * l3p[0])
+
+    def h(l3):
+        a, b = parts(lam, l3)
+        ma, mb = 0.5 * (a[:, 0, 0] + a[:, 1, 1]), 0.5 * (b[:, 0, 0] + b[:, 1, 1])
+        return (ma - P / (lam * l3)) * b[:, 2, 2] - a[:, 2, 2] * mb
+
+    l3 = bisect(h, lam)
+    a, b = parts(lam, l3)
     s = -a[:, 2, 2] / b[:, 2, 2]
     E3 = np.where(s >= 0, np.sqrt(np.abs(s)), np.nan)
     return E3, l3
 
 
-def pull_in(mat: FiberDE, stretch_max: float = 3.0, points: int = 201) -> PullInResult:
-    """Maximum (pull-in) of the voltage-controlled field-stretch curve of a free biaxial film.
+def pull_in(
+    mat: FiberDE, stretch_max: float = 3.0, points: int = 201, prestretch: float = 1.0
+) -> PullInResult:
+    """Maximum (pull-in) of the voltage-controlled field-stretch curve of a biaxial film, free
+    or held by the equal-biaxial dead load of ``prestretch`` (see ``biaxial_field``).
 
-    Scans stretch in [1, stretch_max] with ``points`` samples, takes the first local maximum
-    of E3 and refines it by a bounded scalar search. Past that field there is no nearby
-    equilibrium under voltage control.
+    Scans stretch in [prestretch, stretch_max] with ``points`` samples, takes the first local
+    maximum of E3 and refines it by Brent's method on dE3/dstretch (a central difference,
+    step 1e-4 of the stretch: E3 is smooth to round-off, so the root is found to ~1e-10).
+    Past that field there is no nearby equilibrium under voltage control.
     """
-    if not stretch_max > 1.0:
-        raise ValueError(f"stretch_max (= {stretch_max}) must be > 1")
-    lam = np.linspace(1.0, stretch_max, points)
-    E3, l3 = biaxial_field(mat, lam)
+    if not stretch_max > prestretch:
+        raise ValueError(f"stretch_max (= {stretch_max}) must be > prestretch (= {prestretch})")
+    lam = np.linspace(prestretch, stretch_max, points)
+    E3, l3 = biaxial_field(mat, lam, prestretch)
     E3[0] = 0.0
     inner = np.flatnonzero((E3[1:-1] >= E3[:-2]) & (E3[1:-1] > E3[2:])) + 1
     if len(inner) == 0:
@@ -288,14 +309,26 @@ def pull_in(mat: FiberDE, stretch_max: float = 3.0, points: int = 201) -> PullIn
             f"the field rises monotonically up to stretch {stretch_max}: no pull-in found",
         )
     i = inner[0]
-    opt = minimize_scalar(
-        lambda x: -biaxial_field(mat, x)[0][0],
-        bounds=(lam[i - 1], lam[i + 1]),
-        method="bounded",
-        options={"xatol": 1e-10},
-    )
-    Eb, l3b = biaxial_field(mat, opt.x)
-    return PullInResult(float(opt.x), float(Eb[0]), float(l3b[0]), lam, E3, l3)
+
+    def slope(x):
+        h = 1e-4 * x
+        e = biaxial_field(mat, [x - h, x + h], prestretch)[0]
+        return (e[1] - e[0]) / (2 * h)
+
+    lo, hi = lam[i - 1], lam[i + 1]
+    if lo <= prestretch:
+        lo = prestretch + 0.5 * (lam[i] - prestretch)
+    try:
+        x = brentq(slope, lo, hi, xtol=1e-13, rtol=1e-13)
+    except ValueError:  # no sign change of the difference on the bracket: fall back
+        x = minimize_scalar(
+            lambda x: -biaxial_field(mat, x, prestretch)[0][0],
+            bounds=(lam[i - 1], lam[i + 1]),
+            method="bounded",
+            options={"xatol": 1e-10},
+        ).x
+    Eb, l3b = biaxial_field(mat, x, prestretch)
+    return PullInResult(float(x), float(Eb[0]), float(l3b[0]), lam, E3, l3)
 
 
 # ---------------------------------------------------------------------- pure shear

@@ -3,7 +3,10 @@
 ``solve_case`` returns the result JSON of the public contract (DESIGN.md 1.3)::
 
     {"status": "completed" | "limit_point" | "failed", "message": str, "case": {...},
-     "steps": [{...per reported load level...}], "provenance": {...}}
+     "steps": [{...per reported load level...}], "limit_points": [{...}], "provenance": {...}}
+
+``limit_points`` (arc-length continuation): each limit point of the load passed, with the
+step values there and ``kind`` ("maximum" | "minimum"); empty under the adaptive stepping.
 
 A limit point or a failure keeps every converged step.
 """
@@ -23,11 +26,11 @@ from solver import __version__
 from solver.case import parse_case
 from solver.fem.assembly import Assembler
 from solver.fem.newton import Cancelled, Report, solve
-from solver.problems import bilayer, pure_shear, tensile
+from solver.problems import bilayer, film, pure_shear, tensile
 
 log = logging.getLogger("frde.run")
 
-PROBLEMS = {"bilayer": bilayer, "pure_shear": pure_shear, "tensile": tensile}
+PROBLEMS = {"bilayer": bilayer, "pure_shear": pure_shear, "tensile": tensile, "film": film}
 
 __all__ = ["Cancelled", "resolve_case", "solve_case", "PROBLEMS"]
 
@@ -88,6 +91,7 @@ def solve_case(
     work: dict = {}  # tangent/residual assemblies and factorizations
     history: list[dict] = []
     lin = ""
+    limit_points: list[dict] = []  # arc length: each limit point passed, with its step values
     try:
         res = solve(assembler, setup.stages, setup.options, on_report, should_stop)
         status, message, history, lin, timings, work = (
@@ -98,6 +102,10 @@ def solve_case(
             res.timings,
             res.counts,
         )
+        for rep in res.limit_points:
+            row = setup.step_values(rep)
+            if row is not None:
+                limit_points.append({**row, "kind": rep.values.get("limit_kind", "")})
     except Cancelled:
         raise
     except Exception as exc:  # a bug or an unforeseen numerical failure: keep what converged
@@ -130,6 +138,7 @@ def solve_case(
         "message": message,
         "case": case.model_dump(mode="json"),
         "steps": steps,
+        "limit_points": limit_points,
         "provenance": prov,
     }
     if fields_path is not None:

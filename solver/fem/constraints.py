@@ -2,8 +2,9 @@
 
 Values are functions of the stage load factor lam in [0, 1]. A ``Dirichlet`` prescribes one
 displacement component (mm) on a node set; a ``Tie`` makes every node of a set share one
-unknown displacement component, either prescribed (``displacement_mm``) or loaded by a dead
-force (``force_N``, total on the set).
+unknown displacement component (further sets and components may share it too: ``also``),
+either prescribed (``displacement_mm``) or loaded by a dead force (``force_N``, total on the
+set).
 """
 
 from __future__ import annotations
@@ -40,6 +41,14 @@ class Tie:
     displacement_mm: Callable[[float], float] | None = None
     force_N: Callable[[float], float] | None = None
     name: str = ""
+    also: list[tuple[np.ndarray, int]] = field(default_factory=list)
+    """Further (nodes, component) sets sharing the same unknown (e.g. u_x on one edge and u_y
+    on another: an equal-biaxial stretch); the force is then their total."""
+
+    def dofs(self) -> np.ndarray:
+        """The flat dofs that share this tie's unknown."""
+        sets = [(self.nodes, self.component), *self.also]
+        return np.concatenate([3 * np.asarray(n) + c for n, c in sets])
 
     def __post_init__(self):
         if (self.displacement_mm is None) == (self.force_N is None):
@@ -82,7 +91,7 @@ class DofMap:
             prescribed.append((dofs, bc.value_mm))
         forced = []
         for k, tie in enumerate(ties):
-            dofs = 3 * np.asarray(tie.nodes) + tie.component
+            dofs = tie.dofs()
             if (red[dofs] == -1).any():
                 raise ValueError(f"tie {tie.name!r} overlaps a prescribed displacement")
             if tie.displacement_mm is not None:

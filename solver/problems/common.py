@@ -31,6 +31,8 @@ def newton_options(spec) -> NewtonOptions:
         max_iterations=spec.max_iterations,
         min_increment=spec.min_increment_fraction,
         max_substeps=spec.max_substeps,
+        continuation=spec.continuation,
+        max_steps=spec.max_steps,
     )
 
 

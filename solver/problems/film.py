@@ -1,0 +1,128 @@
+"""An equal-biaxial film between compliant electrodes: the natural case for pull-in maps.
+
+A square patch a x a x T (a = ``PATCH_MM``, its size does not matter: the state is
+homogeneous) of the film, one element through the thickness T by default, with the planes
+X = 0, Y = 0, Z = 0 held normal (u_x, u_y, u_z = 0: mirror planes, so the state stays
+homogeneous). The edges X = a (u_x) and Y = a (u_y) share one unknown displacement (a tie
+across two components): the in-plane stretch is equal-biaxial and that unknown carries the
+total in-plane force, zero for the free film, so the film has zero mean in-plane stress
+(for a fibre pair at +-theta from X the two in-plane stresses may differ, as in
+``solver.homogeneous.biaxial_field``). The top face Z = T is free.
+
+Field: the nominal field E0 = V / T through the thickness (the paper's model; the true field
+is E0 / stretch_thickness), on the whole film. With ``prestretch.biaxial`` > 1 a first stage
+"prestretch" drives the shared edge displacement to (biaxial - 1) a without a field and
+records its force; the stage "voltage" holds that force as a dead load and ramps the voltage.
+
+Steps carry ``voltage_V``, ``field_V_per_mm`` (nominal, V / T), ``true_field_V_per_mm``
+(V / (stretch_thickness T)), ``stretch_in_plane`` and ``stretch_thickness``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from solver.case import FilmCase, MeshSpec
+from solver.fem.assembly import Region
+from solver.fem.constraints import Dirichlet, Tie, constant, ramp
+from solver.fem.newton import Report, Stage
+from solver.problems.common import ProblemSetup, box_mesh, newton_options, reaction
+
+DEFAULT_INTEGRATION = "full"
+DEFAULT_MESH = MeshSpec(
+    elements_length=1, elements_width=1, elements_per_layer=1, order=2, grading=0.0
+)
+PATCH_MM = 1.0  # side of the modelled square patch
+PRESTRETCH_REPORTS = 4  # internal levels of the pre-stretch stage (not result steps)
+
+
+def default_mesh(case: FilmCase) -> MeshSpec:
+    return DEFAULT_MESH
+
+
+def build(case: FilmCase) -> ProblemSetup:
+    g, ps, ld = case.geometry, case.prestretch, case.loading
+    ms = case.mesh or default_mesh(case)
+    a, T = PATCH_MM, g.thickness_mm
+    mesh = box_mesh(
+        a,
+        a,
+        [("film", T, ms.elements_per_layer)],
+        ms.elements_length,
+        ms.elements_width,
+        ms.order,
+        ms.grading,
+    )
+    mat = case.material.build()
+    regions = {"film": Region(mesh.regions["film"], mat, np.array([0.0, 0.0, ld.voltage_V / T]))}
+    P = mesh.points
+    mirrors = [
+        Dirichlet(mesh.nodes_where(lambda x, y, z, c=c: np.isclose(P[:, c], 0.0)), c, constant(0.0))
+        for c in range(3)
+    ]
+    mirrors[0].name, mirrors[1].name, mirrors[2].name = "X = 0", "Y = 0", "Z = 0"
+    edge_x = mesh.nodes_where(lambda x, y, z: np.isclose(x, a))
+    edge_y = mesh.nodes_where(lambda x, y, z: np.isclose(y, a))
+    corner = mesh.node_at((a, a, T))
+    top = mesh.nodes_where(lambda x, y, z: np.isclose(z, T))
+    also = [(edge_y, 1)]
+
+    def in_plane_force(rep: Report) -> float:
+        """The total in-plane force on the shared unknown, N (X and Y edges)."""
+        return reaction(rep, edge_x, 0) + reaction(rep, edge_y, 1)
+
+    stages: list = []
+    if ps.biaxial > 1.0:
+        stages.append(
+            Stage(
+                name="prestretch",
+                n_reports=PRESTRETCH_REPORTS,
+                dirichlet=mirrors,
+                ties=[Tie(edge_x, 0, ramp(0.0, (ps.biaxial - 1.0) * a), name="edges", also=also)],
+                values=lambda lam: {"voltage_V": 0.0},
+            )
+        )
+
+    def voltage_stage(reports: list[Report]) -> Stage:
+        f = in_plane_force(reports[-1]) if reports else 0.0
+        return Stage(
+            name="voltage",
+            n_reports=ld.increments,
+            dirichlet=mirrors,
+            ties=[Tie(edge_x, 0, force_N=constant(f), name="dead load", also=also)],
+            field_scale=lambda lam: lam,
+            values=lambda lam: {"voltage_V": lam * ld.voltage_V},
+            even_in_lam=True,
+        )
+
+    voltage_stage.expected_reports = ld.increments
+    stages.append(voltage_stage)
+
+    def step_values(rep: Report) -> dict | None:
+        if rep.stage == "prestretch":
+            return None
+        lt = 1.0 + float(rep.u[top, 2].mean()) / T
+        V = float(rep.values["voltage_V"])
+        return {
+            "voltage_V": V,
+            "field_V_per_mm": V / T,
+            "true_field_V_per_mm": V / (lt * T),
+            "stretch_in_plane": 1.0 + float(rep.u[corner, 0]) / a,
+            "stretch_thickness": lt,
+        }
+
+    prov = {
+        "symmetry": f"homogeneous square patch {a:g} mm with mirror planes X, Y, Z = 0; "
+        "edges X = a and Y = a share one displacement (equal-biaxial)",
+        "mesh": ms.model_dump(),
+        "field": "nominal E0 = V / thickness_mm through the thickness",
+    }
+    return ProblemSetup(
+        mesh,
+        regions,
+        stages,
+        newton_options(case.solver),
+        step_values,
+        prov,
+        quad_order=ms.quadrature_order(DEFAULT_INTEGRATION),
+    )
