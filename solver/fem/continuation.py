@@ -12,8 +12,9 @@ oriented tangent of the path (K t = -dR/dlam) times ds; each Newton iteration
 (``StageSystem.newton`` with this constraint) takes the two back-substitutions
 dq_r = -K^-1 R, dq_t = -K^-1 dR/dlam and the root dlam of the quadratic constraint whose new
 increment makes the smaller angle with the increment so far. A failed step is cut
-(``NewtonOptions.cut``), an easy one grows (``grow``, up to 10 times the first step), and the
-load change of a step stays within one report interval.
+(``NewtonOptions.cut``), as is one whose increment points against the predictor (the
+corrector went back along the path); an easy one grows (``grow``, up to 10 times the first
+step), and the load change of a step stays within one report interval.
 
 Load factor: the stage's own lam, for a field stage the voltage scale V / V_max. The field
 enters the energy squared, so the path is even in lam: q(lam) = q0 + a lam^2 + ..., smooth
@@ -56,10 +57,16 @@ class ArcLengthSphere:
         self.q0, self.lam0, self.w, self.ds = q0, lam0, w, ds
         self.direction = direction  # (dq, dlam): the predictor's direction
 
+    def violation(self, q, lam) -> float:
+        """|w ||q - q0||^2 + (lam - lam0)^2 - ds^2| / ds^2 (-)."""
+        d = q - self.q0
+        return abs(self.w * (d @ d) + (lam - self.lam0) ** 2 - self.ds**2) / self.ds**2
+
     def correct(self, q, lam, dq_r, dq_t) -> float | None:
         """The load correction dlam putting q + dq_r + dlam dq_t, lam + dlam on the sphere:
         of the two roots, the one whose new increment is closest in direction to the
-        increment before this correction (or to the predictor). None: no real root."""
+        increment before this correction (or to the predictor). Without a real root, the
+        correction that brings the iterate closest to the sphere. None: not finite."""
         w = self.w
         a0 = q - self.q0 + dq_r
         dl = lam - self.lam0
@@ -67,8 +74,10 @@ class ArcLengthSphere:
         b = 2.0 * (w * (dq_t @ a0) + dl)
         c = w * (a0 @ a0) + dl * dl - self.ds**2
         disc = b * b - 4.0 * a * c
-        if not np.isfinite(disc) or disc < 0.0:
+        if not np.isfinite(disc):
             return None
+        if disc < 0.0:  # no real root: the point of the line closest to the sphere; the
+            return -b / (2 * a)  # next iterations (and the convergence test) restore it
         sq = np.sqrt(disc)
         roots = ((-b + sq) / (2 * a), (-b - sq) / (2 * a))
         ref_q, ref_l = q - self.q0, dl
@@ -165,7 +174,10 @@ def trace(
         tau_new = None
         if res.converged:
             inc = (res.q - q_c, res.lam - lam_c)
-            tau_new = _tangent(system, res.q, res.lam, w, inc)
+            if w * (inc[0] @ tau[0]) + inc[1] * tau[1] <= 0.0:  # went back along the path
+                res.reason = "the corrector turned back along the path"
+            else:
+                tau_new = _tangent(system, res.q, res.lam, w, inc)
         if tau_new is None:
             ds *= opt.cut
             log.info("%s: arc-length step failed (%s); cut to %.3g", stage.name, res.reason, ds)
@@ -183,6 +195,8 @@ def trace(
         # a limit point between the two states: refine where dlam/ds = 0
         if tau[1] * tau_new[1] < 0.0:
             lp = _refine_limit(system, q_c, lam_c, w, tau, ds, tau_new[1])
+            if lp is None:  # the extremum of the cubic Hermite lam(s), q interpolated
+                lp = _hermite_limit(q_c, lam_c, tau[1], q_n, lam_n, tau_new[1], ds)
             if lp is not None:
                 rep = system.report(lp[0], lp[1], 0, 0)
                 limit_points.append(rep)
@@ -198,10 +212,14 @@ def trace(
         for lev in levels:
             s = (lev - lam_c) / (lam_n - lam_c)
             q_i = q_c + s * (q_n - q_c)
-            land = system.newton(q_i, lev)
-            its_since += land.iterations
-            far = np.sqrt(w) * np.linalg.norm(land.q - q_i) > 0.5 * ds
-            if land.converged and not far:
+            near = q_n if abs(lev - lam_n) < abs(lev - lam_c) else q_c
+            for q_start in (q_i, near):  # the interpolated step, else its nearer end
+                land = system.newton(q_start, lev)
+                its_since += land.iterations
+                on_step = np.sqrt(w) * np.linalg.norm(land.q - q_i) <= ds
+                if land.converged and on_step:
+                    break
+            if land.converged and on_step:
                 emit(land.q, lev)
                 if lev >= 1.0 - 1e-12:
                     return StageOutcome("completed", "", land.q, lev)
@@ -224,6 +242,20 @@ def trace(
         if res.iterations <= opt.easy_iterations:
             ds = min(ds * opt.grow, ds_max)
         q_c, lam_c, tau = q_n, lam_n, tau_new
+
+
+def _hermite_limit(q0, lam0, g0, q1, lam1, g1, ds):
+    """The extremum of the cubic Hermite interpolant of lam(s) on [0, ds] with end slopes
+    g0, g1 (of opposite signs); q linear in s. Returns (q, lam)."""
+    # lam(s) = lam0 + g0 s + c2 s^2 + c3 s^3
+    c2 = (3 * (lam1 - lam0) / ds - 2 * g0 - g1) / ds
+    c3 = (g0 + g1 - 2 * (lam1 - lam0) / ds) / ds**2
+    roots = np.roots([3 * c3, 2 * c2, g0]) if abs(c3) > 0 else np.array([-g0 / (2 * c2)])
+    roots = [r.real for r in np.atleast_1d(roots) if abs(r.imag) < 1e-12 and 0 <= r.real <= ds]
+    if not roots:
+        return None
+    s = roots[0]
+    return q0 + (s / ds) * (q1 - q0), lam0 + g0 * s + c2 * s**2 + c3 * s**3
 
 
 def _refine_limit(system, q_c, lam_c, w, tau, ds, g_end):
@@ -250,12 +282,10 @@ def _refine_limit(system, q_c, lam_c, w, tau, ds, g_end):
 
     try:
         s_star = brentq(g, 0.0, ds, xtol=1e-13 * ds, rtol=4 * np.finfo(float).eps, maxiter=60)
-    except (ArithmeticError, ValueError, RuntimeError) as exc:
-        log.warning("limit point not refined: %s", exc)
-        return None
-    if s_star not in found and 0.0 < s_star < ds:
-        try:
+        if s_star not in found and 0.0 < s_star < ds:
             g(s_star)
-        except ArithmeticError:
-            return None
-    return found.get(s_star)
+        if s_star in found:
+            return found[s_star]
+    except (ArithmeticError, ValueError, RuntimeError) as exc:
+        log.warning("limit point not refined (%s): interpolated", exc)
+    return None

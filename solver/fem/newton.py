@@ -277,7 +277,8 @@ class StageSystem:
         Without ``constraint`` lam is fixed: modified Newton (chord steps on an older
         factorization while they contract the residual well), a fresh tangent otherwise, a
         halving line search against inverted elements. With a ``constraint`` (an object with
-        ``correct(q, lam, dq_r, dq_t) -> dlam | None``, e.g. the arc-length sphere) lam is an
+        ``correct(q, lam, dq_r, dq_t) -> dlam | None`` and ``violation(q, lam) -> float``, e.g.
+        the arc-length sphere) lam is an
         unknown too: each iteration takes a fresh tangent, the two back-substitutions
         dq_r = -K^-1 R and dq_t = -K^-1 dR/dlam, and the step dq_r + dlam dq_t with the dlam
         the constraint picks. Converged: ||R|| <= rtol of the force scale and the next
@@ -326,9 +327,10 @@ class StageSystem:
                 return out(False, q_, it, uf, r, why, lam_, fref)
             # converged on the residual, or on an increment at round-off level
             dq = None
-            if dq_inf <= 1e-12 * length and nr <= 1e-5 * fref:
+            on_constraint = constraint is None or constraint.violation(q_, lam_) <= 1e-8
+            if dq_inf <= 1e-12 * length and nr <= 1e-5 * fref and on_constraint:
                 return out(True, q_, it - 1, uf, r, "", lam_, fref)
-            if nr <= opt.rtol * fref:
+            if nr <= opt.rtol * fref and on_constraint:
                 if lu is None:
                     return out(True, q_, it - 1, uf, r, "", lam_, fref)
                 # a small residual is not enough where the structure is soft (a free
