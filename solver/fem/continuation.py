@@ -31,7 +31,9 @@ them (each trial is one arc-length step and one tangent), to where g = 0.
 Reports: the stage reports at the equally spaced levels k / n_reports that the path passes
 through, in either direction; each is landed on exactly by a fixed-lam Newton solve from the
 interpolated step, so a monotonic path gives the same reports as the adaptive stepping. The
-stage ends when lam reaches 1, returns to 0, or after ``max_steps`` steps.
+stage ends when lam reaches 1, returns to 0, or after ``max_steps`` steps (or when the path
+comes back to a limit point it passed: a closed branch, seen where bifurcations lie close to
+a fold).
 """
 
 from __future__ import annotations
@@ -160,6 +162,7 @@ def trace(
     if tau is None:
         return StageOutcome("failed", "no tangent after the first step", q_c, lam_c)
     steps = 1
+    passed: list[tuple[np.ndarray, float]] = []  # the limit points of this stage
 
     while True:
         if abs(tau[1]) * ds > base:  # a step changes the load by one report interval at most
@@ -197,7 +200,18 @@ def trace(
             lp = _refine_limit(system, q_c, lam_c, w, tau, ds, tau_new[1])
             if lp is None:  # the extremum of the cubic Hermite lam(s), q interpolated
                 lp = _hermite_limit(q_c, lam_c, tau[1], q_n, lam_n, tau_new[1], ds)
+            if lp is not None and any(
+                abs(lp[1] - old[1]) <= 1e-9
+                and np.sqrt(w) * np.linalg.norm(lp[0] - old[0]) <= 1e-6 * ds0
+                for old in passed
+            ):
+                msg = (
+                    f"the path came back to a limit point it had passed (load factor {lp[1]:.6g}"
+                    f" of stage {stage.name!r}): a closed branch between bifurcations; stopped"
+                )
+                return StageOutcome("completed", msg, q_n, lam_n, stop=True)
             if lp is not None:
+                passed.append(lp)
                 rep = system.report(lp[0], lp[1], 0, 0)
                 limit_points.append(rep)
                 kind = "maximum" if tau[1] > 0 else "minimum"
