@@ -12,6 +12,12 @@ Which plots appear depends on what the study's cases are:
 - tensile: ``tensile-stress-vs-stretch.png``, one panel per angle: the FE gauge stress beside
   the exact homogeneous uniaxial state and the paper's Eq. 47 (from ``solver.homogeneous``;
   that overlay is left out, and the plot says so, when the module is not available).
+- film: ``film-field-vs-stretch.png`` (nominal field against the in-plane stretch, every
+  traced curve over the homogeneous one, limit points starred) and
+  ``pull-in-vs-fibre-angle.png`` (the critical nominal field and stretch against the fibre
+  angle, one colour per pre-stretch: FE limit points as markers, ``solver.homogeneous.pull_in``
+  as lines, the no-fibre cases as horizontal lines; a case whose field rises with no peak is
+  an ``x`` on the axis).
 
 Only cases with at least one reported step are drawn; a curve that ended at a limit point is
 marked with an ``x`` at its last step.
@@ -165,6 +171,128 @@ def _tensile(axes, outcomes: list[CaseOutcome]) -> int:
     return len(drawn)
 
 
+def _prestretch(o: CaseOutcome) -> float:
+    return float(o.case.prestretch.biaxial)
+
+
+def _film_curves(ax, outcomes: list[CaseOutcome]) -> int:
+    """Nominal field (kV/mm) against the in-plane stretch: FE steps, limit points, and the
+    homogeneous curve of each case (``solver.homogeneous.biaxial_field``)."""
+    if not outcomes:
+        return 0
+    from solver.homogeneous import biaxial_field
+
+    varying = _varying(outcomes)
+    n = 0
+    for o in _sorted_by_angle(outcomes):
+        xs, ys = _series(o, "stretch_in_plane", "field_V_per_mm", 1e-3)
+        if not len(xs):
+            continue
+        order = np.argsort(xs)
+        label = _legend(o, varying)
+        if "prestretch.biaxial" not in varying:
+            label = f"{label}, pre-stretch {_prestretch(o):g}"
+        (line,) = ax.plot(xs[order], ys[order], "o", ms=3, label=label)
+        grid = np.linspace(_prestretch(o), float(xs.max()), 120)[1:]
+        e_hom = biaxial_field(o.case.material.build(), grid, _prestretch(o))[0] * 1e-3
+        ax.plot(grid, e_hom, "-", lw=0.8, color=line.get_color())
+        for lp in (o.result or {}).get("limit_points", []):
+            ax.plot(
+                lp["stretch_in_plane"],
+                lp["field_V_per_mm"] * 1e-3,
+                "*",
+                ms=12,
+                color=line.get_color(),
+                mec="k",
+            )
+        n += 1
+    if n:
+        ax.set(xlabel="in-plane stretch λ", ylabel="nominal field V / T (kV/mm)")
+        ax.set_xlim(right=min(ax.get_xlim()[1], 4.0))
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize="x-small", ncols=2 if n > 8 else 1)
+        ax.set_title(
+            "points: FE film; lines: homogeneous film; stars: limit points", fontsize="small"
+        )
+    return n
+
+
+def _pull_in_map(ax_e, ax_s, outcomes: list[CaseOutcome]) -> int:
+    """The critical nominal field and stretch against the fibre angle, per pre-stretch."""
+    if not outcomes:
+        return 0
+    from matplotlib import rcParams
+
+    from solver.homogeneous import pull_in
+
+    colours = rcParams["axes.prop_cycle"].by_key()["color"]
+    pres = sorted({_prestretch(o) for o in outcomes})
+    n = 0
+    for i, ps in enumerate(pres):
+        c = colours[i % len(colours)]
+        group = [o for o in outcomes if _prestretch(o) == ps]
+        fibred = sorted(
+            (
+                o
+                for o in group
+                if fibre_angle(o.case) is not None and o.case.material.k1_MPa is None
+            ),
+            key=lambda o: fibre_angle(o.case),
+        )
+        ang = np.array([fibre_angle(o.case) for o in fibred])
+        hom = [
+            pull_in(o.case.material.build(), prestretch=ps, stretch_max=max(4.0, 3 * ps))
+            for o in fibred
+        ]
+        if len(ang) and any(np.isfinite(h.field_V_per_mm) for h in hom):
+            e_hom = [h.field_V_per_mm * 1e-3 for h in hom]
+            ax_e.plot(ang, e_hom, "-", color=c, lw=1, label=f"homogeneous, pre-stretch {ps:g}")
+            ax_s.plot(ang, [h.stretch for h in hom], "-", color=c, lw=1)
+        for o in group:
+            lps = [lp for lp in (o.result or {}).get("limit_points", []) if lp["kind"] == "maximum"]
+            a = fibre_angle(o.case)
+            if a is None or o.case.material.k1_MPa is not None:  # the references: lines
+                if lps:
+                    ls = "--" if a is None else ":"
+                    what = "no fibres" if a is None else o.label
+                    h = pull_in(
+                        o.case.material.build(), prestretch=ps, stretch_max=max(4.0, 3 * ps)
+                    )
+                    for ax, v in ((ax_e, h.field_V_per_mm * 1e-3), (ax_s, h.stretch)):
+                        ax.axhline(v, ls="-", color=c, lw=3, alpha=0.25)
+                    ax_e.axhline(
+                        lps[0]["field_V_per_mm"] * 1e-3,
+                        ls=ls,
+                        color=c,
+                        lw=1,
+                        label=f"FE {what}, pre-stretch {ps:g}",
+                    )
+                    ax_s.axhline(lps[0]["stretch_in_plane"], ls=ls, color=c, lw=1)
+                    n += 1
+                continue
+            if lps:
+                ax_e.plot(a, lps[0]["field_V_per_mm"] * 1e-3, "o", color=c, mec="k")
+                ax_s.plot(a, lps[0]["stretch_in_plane"], "o", color=c, mec="k")
+            elif o.status == "completed":
+                ax_e.plot(a, 0.0, "x", color=c, ms=8, mew=2, clip_on=False)
+                ax_s.plot(a, 1.0, "x", color=c, ms=8, mew=2, clip_on=False)
+            n += 1
+    if n:
+        ax_e.set(xlabel="fibre angle θ (deg)", ylabel="critical nominal field (kV/mm)")
+        ax_s.set(xlabel="fibre angle θ (deg)", ylabel="critical in-plane stretch")
+        for ax in (ax_e, ax_s):
+            ax.set_xticks(np.arange(0, 91, 15))
+            ax.grid(alpha=0.3)
+        ax_e.set_ylim(bottom=0.0)
+        ax_s.set_ylim(bottom=1.0)
+        ax_e.legend(fontsize="x-small")
+        ax_e.set_title(
+            "markers: FE limit points; x: no pull-in (the field rises monotonically)",
+            fontsize="small",
+        )
+    return n
+
+
 def write_plots(outcomes: Iterable[CaseOutcome], out_dir: str | Path, name: str = "") -> list[Path]:
     """Write every plot that the outcomes support into ``out_dir``; returns the files."""
     out_dir = Path(out_dir)
@@ -176,6 +304,7 @@ def write_plots(outcomes: Iterable[CaseOutcome], out_dir: str | Path, name: str 
         "blocked": [o for o in bilayer if o.case.loading.tip == "blocked"],
         "pure_shear": [o for o in outcomes if o.case.problem == "pure_shear"],
         "tensile": [o for o in outcomes if o.case.problem == "tensile"],
+        "film": [o for o in outcomes if o.case.problem == "film"],
     }
     free, blocked = by["free"], by["blocked"]
     kv = "voltage (kV)"
@@ -217,6 +346,16 @@ def write_plots(outcomes: Iterable[CaseOutcome], out_dir: str | Path, name: str 
         ),
         ("pure-shear-stretch-vs-voltage", "VHB 4905 pure shear under a dead load", stretch),
         ("tensile-stress-vs-stretch", "tensile tests of the fibre specimens", tensile),
+        (
+            "film-field-vs-stretch",
+            "equal-biaxial film: voltage-controlled curves",
+            lambda ax: _film_curves(ax, by["film"]),
+        ),
+        (
+            "pull-in-vs-fibre-angle",
+            "equal-biaxial film: pull-in against fibre angle and pre-stretch",
+            lambda ax_e, ax_s: _pull_in_map(ax_e, ax_s, by["film"]),
+        ),
     ]
     written: list[Path] = []
     for stem, title, draw in plots:

@@ -161,3 +161,33 @@ def test_tensile_plot_draws_the_homogeneous_overlays_when_available(tmp_path, mo
 )
 def test_angle_labels(angle, text):
     assert angle_label(angle) == text
+
+
+def test_film_plots_from_solved_film_cases(tmp_path):
+    """The film plots draw from real (tiny) film results: the curves and the pull-in map."""
+    from solver.case import parse_case
+    from solver.homogeneous import pull_in
+    from solver.run import solve_case
+
+    outcomes = []
+    for angle, ps in ((None, 1.0), (None, 1.25), (45.0, 1.0)):
+        mat = {"material": "cotton-silicone"}
+        if angle is not None:
+            mat["fiber_angle_deg"] = angle
+        data = {
+            "problem": "film",
+            "material": mat,
+            "prestretch": {"biaxial": ps},
+            "loading": {"voltage_V": 40000.0, "increments": 8},
+            "solver": {"continuation": "arc_length", "max_steps": 40},
+        }
+        res = solve_case(data)
+        params = {"material.fiber_angle_deg": angle, "prestretch.biaxial": ps}
+        outcomes.append(CaseOutcome(f"{angle} {ps}", params, parse_case(data), "h", res))
+    free = outcomes[0].result["limit_points"][0]
+    p = pull_in(outcomes[0].case.material.build())
+    assert free["field_V_per_mm"] == pytest.approx(p.field_V_per_mm, rel=1e-6)
+    assert outcomes[2].result["limit_points"] == []  # the fibres remove the peak
+    files = {f.name for f in write_plots(outcomes, tmp_path, "films")}
+    assert {"film-field-vs-stretch.png", "pull-in-vs-fibre-angle.png"} <= files
+    assert "tip-deflection-vs-voltage.png" not in files
