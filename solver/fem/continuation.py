@@ -13,7 +13,7 @@ oriented tangent of the path (K t = -dR/dlam) times ds; each Newton iteration
 dq_r = -K^-1 R, dq_t = -K^-1 dR/dlam and the root dlam of the quadratic constraint whose new
 increment makes the smaller angle with the increment so far. A failed step is cut
 (``NewtonOptions.cut``), as is one whose increment points against the predictor (the
-corrector went back along the path); an easy one grows (``grow``, up to 10 times the first
+corrector went back along the path); an easy one grows (``grow``, up to 100 times the first
 step), and the load change of a step stays within one report interval.
 
 Load factor: the stage's own lam, for a field stage the voltage scale V / V_max. The field
@@ -49,7 +49,7 @@ from solver.fem.newton import Report, StageOutcome, StageSystem
 
 log = logging.getLogger("frde.continuation")
 
-DS_GROWTH_MAX = 10.0  # a step may grow to this many times the first one
+DS_GROWTH_MAX = 100.0  # a step may grow to this many times the first one
 
 
 class ArcLengthSphere:

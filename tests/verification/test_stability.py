@@ -74,7 +74,7 @@ def pure_shear_case(mesh, continuation="arc_length"):
         "mesh": dict(
             zip(("elements_length", "elements_width", "elements_per_layer"), mesh, strict=True)
         ),
-        "solver": {"continuation": continuation, "max_steps": 60},
+        "solver": {"continuation": continuation, "max_steps": 40},
     }
 
 
@@ -82,22 +82,27 @@ def pure_shear_case(mesh, continuation="arc_length"):
 def test_pure_shear_strip_is_traced_past_its_dead_load_fold():
     """The VHB strip under its pre-stretch dead load: the adaptive stepping stops at the fold
     (about 9.2 kV); arc length passes it, reports the peak and comes down the far side. Two
-    meshes (2 and 4 quadratic elements through the half thickness) agree on the peak voltage
-    and on the stretch of the first report level past the peak (9 kV on the way down)."""
-    adaptive = solve_case(pure_shear_case((16, 4, 2), "adaptive"))
+    meshes (1 and 2 quadratic elements through the half thickness) agree on the peak (0.1 %)
+    and on the stretch of the report levels past it (9, 8 and 7 kV on the way down: 0.5 %).
+    (Refined in the plane the strip shows bifurcations next to the fold, and which branch the
+    path takes past it depends on the steps: docs/stability.md.)"""
+    adaptive = solve_case(pure_shear_case((8, 2, 2), "adaptive"))
     assert adaptive["status"] == "limit_point"
     out = []
-    for mesh in ((16, 4, 2), (16, 4, 4)):
+    for mesh in ((8, 2, 2), (8, 2, 4)):
         r = solve_case(pure_shear_case(mesh))
         assert r["status"] == "completed"
-        peak = r["limit_points"][0]
+        (peak,) = r["limit_points"]
         assert peak["kind"] == "maximum" and 8500.0 < peak["voltage_V"] < 10000.0
         volts = [s["voltage_V"] for s in r["steps"]]
+        assert max(volts) < peak["voltage_V"]
         i = volts.index(9000.0)
-        assert volts[i + 1] == 9000.0 and volts[i + 2] < 9000.0  # up to 9 kV, past, down
-        assert max(volts) < peak["voltage_V"] + 1e-9
-        out.append((peak["voltage_V"], r["steps"][i + 1]["stretch_vertical"]))
+        assert volts[i + 1 : i + 4] == pytest.approx([9000.0, 8000.0, 7000.0])  # past, down
+        down = [s["stretch_vertical"] for s in r["steps"][i + 1 : i + 4]]
+        assert down[0] > peak["stretch_vertical"] > r["steps"][i]["stretch_vertical"]
+        out.append((peak, np.array(down)))
     # the adaptive stepping stopped below the peak it could not pass
-    assert adaptive["steps"][-1]["voltage_V"] < out[0][0]
-    assert out[1][0] == pytest.approx(out[0][0], rel=2e-3)
-    assert out[1][1] == pytest.approx(out[0][1], rel=5e-3)
+    assert adaptive["steps"][-1]["voltage_V"] < out[0][0]["voltage_V"]
+    assert out[1][0]["voltage_V"] == pytest.approx(out[0][0]["voltage_V"], rel=1e-3)
+    assert out[1][0]["stretch_vertical"] == pytest.approx(out[0][0]["stretch_vertical"], rel=1e-3)
+    assert np.allclose(out[1][1], out[0][1], rtol=5e-3)
