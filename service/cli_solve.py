@@ -70,6 +70,9 @@ def _table(result: dict) -> str:
     lines = ["  ".join(f"{k:>18}" for k in keys)]
     for s in steps:
         lines.append("  ".join(f"{s.get(k, float('nan')):>18.6g}" for k in keys))
+    for lp in result.get("limit_points", []):
+        vals = ", ".join(f"{k} {v:.6g}" for k, v in lp.items() if isinstance(v, int | float))
+        lines.append(f"limit point ({lp.get('kind', '')}): {vals}")
     return "\n".join(lines)
 
 

@@ -38,6 +38,7 @@ def failed_result(job: Job, message: str) -> dict[str, Any]:
         "message": message,
         "case": job.case,
         "steps": [],
+        "limit_points": [],
         "provenance": {"version": __version__},
     }
 

@@ -189,3 +189,18 @@ def test_solver_fields_are_validated():
         parse_case({"problem": "film", "prestretch": {"biaxial": 0.5}})
     assert parse_case({}).solver.continuation == "adaptive"
     assert parse_case({}).solver.max_steps == 200
+
+
+def test_frde_solve_prints_the_limit_points(tmp_path, capsys):
+    from service.cli import main as frde
+
+    path = tmp_path / "film.toml"
+    path.write_text(
+        'problem = "film"\n[material]\nmaterial = "silicone"\nc01_MPa = 0.0\n'
+        "[loading]\nvoltage_V = 40000.0\nincrements = 4\n"
+        '[solver]\ncontinuation = "arc_length"\nmax_steps = 30\n'
+    )
+    assert frde(["solve", str(path), "--json", str(tmp_path / "out.json")]) == 0
+    out = capsys.readouterr().out
+    line = [ln for ln in out.splitlines() if ln.startswith("limit point (maximum)")]
+    assert line and "stretch_in_plane 1.26054" in line[0]
