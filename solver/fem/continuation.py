@@ -158,6 +158,8 @@ def trace(
     q_c, lam_c = res.q, dl
     if abs(lam_c - base) < 1e-12:
         emit(q_c, lam_c)
+        if lam_c >= 1.0 - 1e-12:  # one report interval: the first step reached the end
+            return StageOutcome("completed", "", q_c, lam_c)
     tau = _tangent(system, q_c, lam_c, w, prev)
     if tau is None:
         return StageOutcome("failed", "no tangent after the first step", q_c, lam_c)

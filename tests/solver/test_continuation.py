@@ -204,3 +204,14 @@ def test_frde_solve_prints_the_limit_points(tmp_path, capsys):
     out = capsys.readouterr().out
     line = [ln for ln in out.splitlines() if ln.startswith("limit point (maximum)")]
     assert line and "stretch_in_plane 1.26054" in line[0]
+
+
+def test_arc_length_with_one_increment_and_without_a_field():
+    """One report level: the first (fixed-load) step ends the stage; no field: the path is
+    pure load and the film stays unstretched."""
+    r = solve_case(film_case(volt=20000.0, inc=1))
+    assert r["status"] == "completed" and len(r["steps"]) == 1
+    assert r["steps"][0]["voltage_V"] == 20000.0 and r["limit_points"] == []
+    r0 = solve_case(film_case(volt=0.0, inc=3))
+    assert r0["status"] == "completed" and len(r0["steps"]) == 3
+    assert all(abs(s["stretch_in_plane"] - 1.0) < 1e-12 for s in r0["steps"])
