@@ -287,7 +287,8 @@ def _pull_in_map(ax_e, ax_s, outcomes: list[CaseOutcome]) -> int:
         ax_s.set_ylim(bottom=1.0)
         ax_e.legend(fontsize="x-small")
         ax_e.set_title(
-            "markers: FE limit points; x: no pull-in (the field rises monotonically)",
+            "markers, thin lines: FE limit points; wide pale lines: homogeneous;\n"
+            "x: no pull-in (the field rises monotonically)",
             fontsize="small",
         )
     return n
