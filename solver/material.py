@@ -171,7 +171,9 @@ class FiberDE:
             # the tangent takes the tension branch down to I_f = 1 (to round-off): at the kink
             # both one-sided derivatives are valid, and the tension side makes the first Newton
             # step from an unstretched state (I_f = 1) see the fibres it is about to stretch
-            d2 = np.where(x > -SWITCH_ROUNDOFF, self.k1 * ex * (1.0 + 2.0 * self.k2 * x**2), 0.0)
+            d2 = np.where(
+                x > -SWITCH_ROUNDOFF, self.k1 * ex * (1.0 + 2.0 * self.k2 * x**2), 0.0
+            )
             out.append((AA, If, d1, d2))
         return out
 
