@@ -140,6 +140,14 @@ class SolverSpec(_Spec):
     max_iterations: int = Field(25, ge=2, le=200)
     min_increment_fraction: float = Field(1e-4, gt=0.0, le=0.5)
     max_substeps: int = Field(2000, ge=1, le=100000)
+    continuation: Literal["adaptive", "arc_length"] = Field(
+        "adaptive",
+        description="load-driven stages: 'adaptive' load stepping (stops at a limit point) or "
+        "'arc_length' (the load factor an unknown: traced past limit points)",
+    )
+    max_steps: int = Field(
+        200, ge=1, le=100000, description="arc length: steps per stage before the path stops"
+    )
 
 
 class BilayerGeometry(_Spec):
@@ -398,13 +406,47 @@ class MeshCase(_Spec):
         return self
 
 
+
+class FilmGeometry(_Spec):
+    thickness_mm: float = Field(0.5, gt=0.0, le=1000.0)
+
+
+class FilmPrestretch(_Spec):
+    biaxial: float = Field(
+        1.0, ge=1.0, le=10.0, description="equal-biaxial pre-stretch, then held by a dead load"
+    )
+
+
+class FilmLoading(_Spec):
+    voltage_V: float = Field(10000.0, ge=0.0, le=1e7)
+    increments: int = Field(10, ge=1, le=1000)
+
+
+class FilmCase(_SingleLayerCase):
+    """An equal-biaxial film between compliant electrodes: free, or pre-stretched and held by
+    the equal-biaxial dead load of its pre-stretch; a homogeneous patch (pull-in maps)."""
+
+    problem: Literal["film"] = "film"
+    geometry: FilmGeometry = FilmGeometry()
+    material: VHBMaterialSpec = VHBMaterialSpec()
+    prestretch: FilmPrestretch = FilmPrestretch()
+    loading: FilmLoading = FilmLoading()
+    mesh: MeshSpec | None = None
+    solver: SolverSpec = SolverSpec()
+
+
 Case = Annotated[
-    BilayerCase | PureShearCase | TensileCase | MeshCase, Field(discriminator="problem")
+    BilayerCase | PureShearCase | TensileCase | FilmCase | MeshCase,
+    Field(discriminator="problem"),
 ]
 _ADAPTER: TypeAdapter = TypeAdapter(Case)
 _PROBLEMS = {
-    "bilayer": BilayerCase, "pure_shear": PureShearCase, "tensile": TensileCase, "mesh": MeshCase
-}  # fmt: skip
+    "bilayer": BilayerCase,
+    "pure_shear": PureShearCase,
+    "tensile": TensileCase,
+    "film": FilmCase,
+    "mesh": MeshCase,
+}
 
 
 def _message(err: dict[str, Any]) -> dict[str, str]:
