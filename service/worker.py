@@ -31,16 +31,9 @@ log = logging.getLogger("frde.worker")
 
 def failed_result(job: Job, message: str) -> dict[str, Any]:
     """The result JSON of a solve that ended in an error before returning one itself."""
-    from solver import __version__
+    from solver.result import CaseResult
 
-    return {
-        "status": "failed",
-        "message": message,
-        "case": job.case,
-        "steps": [],
-        "limit_points": [],
-        "provenance": {"version": __version__},
-    }
+    return CaseResult.failed(job.case, message).to_json()
 
 
 class Worker:

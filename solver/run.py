@@ -27,6 +27,7 @@ from solver.case import parse_case
 from solver.fem.assembly import Assembler
 from solver.fem.newton import Cancelled, Report, solve
 from solver.problems import bilayer, film, mesh_case, pure_shear, tensile
+from solver.result import CaseResult
 
 log = logging.getLogger("frde.run")
 
@@ -157,14 +158,14 @@ def solve_case(
         "work": work,
         **{k: v for k, v in setup.provenance.items() if k != "mesh"},
     }
-    result = {
-        "status": status,
-        "message": message,
-        "case": case.model_dump(mode="json"),
-        "steps": steps,
-        "limit_points": limit_points,
-        "provenance": prov,
-    }
+    result = CaseResult(
+        status=status,
+        message=message,
+        case=case.model_dump(mode="json"),
+        steps=steps,
+        limit_points=limit_points,
+        provenance=prov,
+    ).to_json()
     if fields_path is not None:
         _write_fields(Path(fields_path), assembler, kept, history, result)
     return result

@@ -22,7 +22,8 @@ from typing import Any
 
 from pydantic import BaseModel
 
-FINISHED = ("completed", "limit_point", "failed")  # statuses a solve can end with
+from solver.result import CaseResult
+
 _TMP_MARK = ".tmp-"
 
 
@@ -86,9 +87,10 @@ class ResultStore:
         """The stored result, or None if there is none (or it is unreadable)."""
         try:
             data = json.loads(self.json_path(case_hash).read_text())
-        except (FileNotFoundError, json.JSONDecodeError):
+            CaseResult.model_validate(data)  # the result model: anything else is not a result
+        except (FileNotFoundError, json.JSONDecodeError, ValueError):
             return None
-        return data if isinstance(data, dict) and data.get("status") in FINISHED else None
+        return data
 
     def is_done(self, case_hash: str, *, retry_failed: bool = False) -> bool:
         result = self.get(case_hash)

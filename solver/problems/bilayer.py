@@ -2,7 +2,9 @@
 
 Passive layer 0 <= Z <= t_p, active (electroded) layer t_p <= Z <= t_p + t_a, both L x W.
 The face X = 0 is clamped; the nominal field E = (0, 0, V / t_a) acts in the active layer and
-ramps with the voltage. ``tip = "free"`` reports the displacement of (L, W/2, t_p);
+ramps with the voltage. A preset of the general actuator description
+(``solver.problems.actuator``): it makes the mesh, sets and outputs from its numbers.
+``tip = "free"`` reports the displacement of (L, W/2, t_p);
 ``tip = "blocked"`` holds u_z = 0 on the face X = L and reports the magnitude of its total Z
 reaction. A +-theta fibre pair is mirror-symmetric about Y = W/2, so with an even number of
 elements across the width only the half 0 <= Y <= W/2 is modelled (u_y = 0 on Y = W/2, forces
@@ -15,10 +17,11 @@ import numpy as np
 
 from solver.case import BilayerCase, MeshSpec
 from solver.fem.assembly import Region
-from solver.fem.constraints import Dirichlet, constant
+from solver.fem.boundary import BoundarySet
 from solver.fem.mesh import graded_coordinates
-from solver.fem.newton import Report, Stage
-from solver.problems.common import ProblemSetup, box_mesh, newton_options, reaction
+from solver.problems import actuator
+from solver.problems.actuator import Actuator, PointOutput, ReactionOutput, Support
+from solver.problems.common import ProblemSetup, box_mesh, newton_options
 
 DEFAULT_INTEGRATION = "reduced"  # hex20 Gauss rule when a case does not say (docs/elements.md)
 DEFAULT_MESH = MeshSpec(
@@ -37,8 +40,9 @@ def default_mesh(case: BilayerCase) -> MeshSpec:
     Free tip, by the fibre angle from the length: below 7.5 deg 60 x 8 x 2 with full 3x3x3
     integration (the fibres along the strip switch off inside the active layer, and two
     Gauss points per element through a layer resolve that switch too slowly); 7.5-22.5 deg
-    30 x 12 x 3 and 22.5-37.5 deg 30 x 8 x 1, both cosine-graded across the width (the strip
-    curves across its width); else (and without fibres) 30 x 4 x 1. Blocked tip: below 7.5 deg
+    30 x 12 x 3, also with full integration (the reduced rule left 15 deg 1.2 % low), and
+    22.5-37.5 deg 30 x 8 x 1, both cosine-graded across the width (the strip curves across
+    its width); else (and without fibres) 30 x 4 x 1. Blocked tip: below 7.5 deg
     48 x 16 x 2 with 6 elements through the active layer, graded across the width and through
     each layer (the held face flattens the strip's curl across its width: the blocking force
     is a small difference of large reactions at the edges and the middle, and the fibre switch
@@ -60,8 +64,8 @@ def default_mesh(case: BilayerCase) -> MeshSpec:
             counts = (64, 12, 3) if angle < 22.5 else (96, 8, 3)
     elif angle >= 22.5:
         counts, grading_width = (30, 8, 1), 1.0
-    elif angle >= 7.5:
-        counts, grading_width = (30, 12, 3), 1.0
+    elif angle >= 7.5:  # the fibre switch again: 2x2x2 points sample it too coarsely
+        counts, grading_width, integration = (30, 12, 3), 1.0, "full"
     else:
         counts, integration = (60, 8, 2), "full"
     return DEFAULT_MESH.model_copy(
@@ -106,51 +110,42 @@ def build(case: BilayerCase, symmetric: bool | None = None) -> ProblemSetup:
         "passive": Region(mesh.regions["passive"], passive, np.zeros(3)),
         "active": Region(mesh.regions["active"], active, field),
     }
-    clamp = mesh.nodes_where(lambda x, y, z: np.isclose(x, 0.0))
-    tip_face = mesh.nodes_where(lambda x, y, z: np.isclose(x, L))
-    tip = mesh.node_at((L, W / 2, tp))
-    bcs = [Dirichlet(clamp, c, constant(0.0), "clamp") for c in range(3)]
+    sets = {
+        "clamp": BoundarySet(mesh.nodes_where(lambda x, y, z: np.isclose(x, 0.0))),
+        "tip_face": BoundarySet(mesh.nodes_where(lambda x, y, z: np.isclose(x, L))),
+    }
+    supports = [Support("clamp", fix=(0, 1, 2))]
     if symmetric:
-        mirror = mesh.nodes_where(lambda x, y, z: np.isclose(y, W / 2))
-        bcs.append(Dirichlet(mirror, 1, constant(0.0), "symmetry"))
-    blocked = ld.tip == "blocked"
-    if blocked:
-        bcs.append(Dirichlet(tip_face, 2, constant(0.0), "blocked tip"))
-    factor = 2.0 if symmetric else 1.0
-    stage = Stage(
-        name="voltage",
-        n_reports=ld.increments,
-        dirichlet=bcs,
-        field_scale=lambda lam: lam,
-        values=lambda lam: {"voltage_V": lam * ld.voltage_V},
-        even_in_lam=True,  # only the field moves, and it enters squared
-    )
-
-    def step_values(rep: Report) -> dict:
-        out = {
-            "voltage_V": rep.values["voltage_V"],
-            "tip_ux_mm": float(rep.u[tip, 0]),
-            "tip_uz_mm": float(rep.u[tip, 2]),
-        }
-        if blocked:
-            out["blocking_force_N"] = abs(factor * reaction(rep, tip_face, 2))
+        sets["symmetry"] = BoundarySet(mesh.nodes_where(lambda x, y, z: np.isclose(y, W / 2)))
+        supports.append(Support("symmetry", fix=(1,)))
+    factor = 2.0 if symmetric else 1.0  # the half model carries half of every force
+    reactions = []
+    if ld.tip == "blocked":
+        supports.append(Support("tip_face", fix=(2,)))
+        reactions = [
+            ReactionOutput("blocking_force_N", "tip_face", 2, factor, magnitude=True),
             # the clamp's Z reaction: it balances the tip's (a check of equilibrium); with a
             # free tip it is zero to round-off and not reported
-            out["clamp_force_z_N"] = factor * reaction(rep, clamp, 2)
-        return out
-
+            ReactionOutput("clamp_force_z_N", "clamp", 2, factor),
+        ]
     prov = {
         "symmetry": "half model 0 <= Y <= W/2 with u_y = 0 on Y = W/2 (exact for a +-theta pair)"
         if symmetric
         else "full width",
         "mesh": ms.model_dump(),
     }
-    return ProblemSetup(
-        mesh,
-        regions,
-        [stage],
-        newton_options(case.solver),
-        step_values,
-        prov,
-        quad_order=ms.quadrature_order(DEFAULT_INTEGRATION),
-    )
+    return actuator.build(
+        Actuator(
+            mesh, sets, regions, supports,
+            points=[PointOutput("tip", (L, W / 2, tp), components="xz")],
+            reactions=reactions,
+            voltage_V=ld.voltage_V,
+            increments=ld.increments,
+            options=newton_options(case.solver),
+            quad_order=ms.quadrature_order(DEFAULT_INTEGRATION),
+            provenance=prov,
+            source="the bilayer",
+            stage_name="voltage",
+            report_voltage=True,
+        )
+    )  # fmt: skip

@@ -20,12 +20,18 @@ import numpy as np
 
 from solver.case import MeshCase
 from solver.fem.assembly import Region
-from solver.fem.boundary import FACE_TYPES, BoundarySet, nodal_weights
-from solver.fem.constraints import Dirichlet, NodalForces, constant, ramp
+from solver.fem.boundary import FACE_TYPES, BoundarySet
 from solver.fem.elements import LINEAR_CELL_TYPES, element_for
 from solver.fem.mesh import Mesh
-from solver.fem.newton import Report, Stage
-from solver.problems.common import ProblemSetup, newton_options, reaction
+from solver.problems import actuator
+from solver.problems.actuator import (
+    Actuator,
+    ActuatorError,
+    PointOutput,
+    ReactionOutput,
+    Support,
+)
+from solver.problems.common import ProblemSetup, newton_options
 
 log = logging.getLogger("frde.mesh")
 
@@ -33,8 +39,8 @@ DEFAULT_INTEGRATION = "full"
 AXES = {"x": 0, "y": 1, "z": 2}
 
 
-class MeshInputError(ValueError):
-    """The mesh file, or what the case asks of it, is unusable: one line naming file and group."""
+MeshInputError = ActuatorError
+"""The mesh file, or what the case asks of it, is unusable: one line naming file and group."""
 
 
 @dataclass
@@ -140,43 +146,6 @@ def _check_geometry(mesh: Mesh, name: str) -> None:
         )
 
 
-# --- points ------------------------------------------------------------------------------
-
-
-def locate(mesh: Mesh, at_mm: np.ndarray, tol: float = 1e-8) -> tuple[int, np.ndarray] | None:
-    """(element, shape-function values (nn,)) of the reference point ``at_mm``, or None when
-    no element holds it. Candidates by bounding box, then Newton on the element's map."""
-    elem = element_for(mesh.cell_type)
-    X = mesh.points[mesh.cells]
-    size = np.linalg.norm(X.max(axis=1) - X.min(axis=1), axis=1)
-    lo, hi = X.min(axis=1), X.max(axis=1)
-    pad = 1e-6 * size[:, None]
-    cand = np.flatnonzero(((at_mm >= lo - pad) & (at_mm <= hi + pad)).all(axis=1))
-    start = elem.ref_nodes.mean(axis=0)
-    for e in cand:
-        xi = start.copy()
-        for _ in range(30):
-            N, dN = elem.shape(xi[None])
-            r = N[0] @ X[e] - at_mm
-            if np.linalg.norm(r) <= 1e-13 * max(size[e], 1.0):
-                break
-            xi = xi - np.linalg.solve(X[e].T @ dN[0], r)
-        if _inside(mesh.cell_type, xi, tol) and np.linalg.norm(
-            elem.shape(xi[None])[0][0] @ X[e] - at_mm
-        ) <= 1e-9 * max(size[e], 1.0):
-            return int(e), elem.shape(xi[None])[0][0]
-    return None
-
-
-def _inside(cell_type: str, xi: np.ndarray, tol: float) -> bool:
-    x, y, z = xi
-    if cell_type.startswith("hexahedron"):
-        return bool(np.all(np.abs(xi) <= 1 + tol))
-    if cell_type.startswith("tetra"):
-        return bool(min(x, y, z, 1 - x - y - z) >= -tol)
-    return bool(min(x, y, 1 - x - y) >= -tol and abs(z) <= 1 + tol)
-
-
 # --- the problem -------------------------------------------------------------------------
 
 
@@ -190,9 +159,10 @@ def mesh_path(case: MeshCase) -> Path:
     return mesh_geo(g.geo_file, g.parameters, g.mesh_size_factor)
 
 
-def build(case: MeshCase, actuator: ActuatorMesh | None = None) -> ProblemSetup:
-    """The FE problem of a mesh case (the mesh read from ``geometry.mesh_file`` unless given)."""
-    am = actuator or read_actuator_mesh(mesh_path(case))
+def build(case: MeshCase, mesh_data: ActuatorMesh | None = None) -> ProblemSetup:
+    """The FE problem of a mesh case (the mesh read from its file unless given): the mesh's
+    groups, the case's regions, boundary conditions and outputs as an actuator description."""
+    am = mesh_data or read_actuator_mesh(mesh_path(case))
     if case.mesh.refine:
         from solver.fem.refine import refine_uniform
 
@@ -242,81 +212,25 @@ def build(case: MeshCase, actuator: ActuatorMesh | None = None) -> ProblemSetup:
             field = V / spec.electrode_gap_mm * d / np.linalg.norm(d)
         regions[name] = Region(mesh.regions[name], spec.build(), field)
 
-    def boundary_set(name: str, where: str) -> BoundarySet:
-        if name not in sets:
-            raise MeshInputError(
-                f"{fname}: {where}: boundary set {name!r} is not in the mesh (it has "
-                f"{sorted(sets) or 'no surface groups or node sets'})"
-            )
-        return sets[name]
-
-    bcs, forces, moving = [], [], False
-    for i, b in enumerate(case.boundary):
-        bs = boundary_set(b.set, f"boundary[{i}]")
-        for c in b.fix:
-            bcs.append(Dirichlet(bs.nodes, AXES[c], constant(0.0), f"{b.set} fix {c}"))
-        for c, v in b.displacement_mm.items():
-            bcs.append(Dirichlet(bs.nodes, AXES[c], ramp(0.0, v), f"{b.set} u_{c}"))
-            moving |= v != 0.0
-        for c, f_total in b.force_N.items():
-            if bs.faces:
-                nodes, w = nodal_weights(mesh.points, bs.faces)
-            else:  # a bare node set: equal shares
-                nodes, w = bs.nodes, np.ones(len(bs.nodes))
-            share = f_total * w / w.sum()
-            forces.append(NodalForces(nodes, AXES[c], ramp(0.0 * share, share), f"{b.set} F_{c}"))
-            moving |= f_total != 0.0
-    if not bcs:
-        raise MeshInputError(
-            f"{fname}: no [[boundary]] fixes or prescribes anything: the body is free to move"
-        )
-    points = []
-    for p in case.point:
-        hit = locate(mesh, np.asarray(p.at_mm, float))
-        if hit is None:
-            lo, hi = mesh.points.min(axis=0), mesh.points.max(axis=0)
-            raise MeshInputError(
-                f"{fname}: point {p.name!r} at {list(p.at_mm)} mm is outside the mesh "
-                f"(its box is {lo.round(6).tolist()} .. {hi.round(6).tolist()} mm)"
-            )
-        e, N = hit
-        points.append((p.name, mesh.cells[e], N))
-    reactions = [
-        (r.name, boundary_set(r.set, f"reaction {r.name!r}").nodes, AXES[r.component])
-        for r in case.reaction
-    ]
-    electric = V > 0 and any(s.electrode_gap_mm is not None for s in case.regions.values())
-    stage = Stage(
-        name="load",
-        n_reports=case.loading.increments,
-        dirichlet=bcs,
-        forces=forces,
-        field_scale=(lambda lam: lam) if electric else (lambda lam: 0.0),
-        values=(lambda lam: {"voltage_V": lam * V})
-        if V > 0
-        else (lambda lam: {"load_factor": lam}),
-        even_in_lam=electric and not moving,
-    )
-
-    def step_values(rep: Report) -> dict:
-        out = dict(rep.values)
-        for name, nodes, N in points:
-            u = N @ rep.u[nodes]
-            out.update({f"{name}_ux_mm": float(u[0]), f"{name}_uy_mm": float(u[1]),
-                        f"{name}_uz_mm": float(u[2])})  # fmt: skip
-        for name, nodes, comp in reactions:
-            out[f"{name}_N"] = reaction(rep, nodes, comp)
-        return out
-
+    supports = [
+        Support(b.set, tuple(AXES[c] for c in b.fix),
+                {AXES[c]: v for c, v in b.displacement_mm.items()},
+                {AXES[c]: v for c, v in b.force_N.items()}, where=f"boundary[{i}]")
+        for i, b in enumerate(case.boundary)
+    ]  # fmt: skip
+    points = [PointOutput(p.name, tuple(p.at_mm)) for p in case.point]
+    reactions = [ReactionOutput(f"{r.name}_N", r.set, AXES[r.component]) for r in case.reaction]
     prov = {
         "mesh": {"file": fname, "sha256": am.sha256, "regions": groups,
-                 "boundary_sets": sorted(sets), "refine": case.mesh.refine},  # fmt: skip
-    }
+                 "boundary_sets": sorted(sets), "refine": case.mesh.refine},
+    }  # fmt: skip
     if warnings:
         prov["warnings"] = warnings
     rule = case.mesh.integration or DEFAULT_INTEGRATION
     quad = None
     if mesh.cell_type.startswith("hexahedron") or mesh.cell_type.startswith("wedge"):
         quad = 2 if rule == "reduced" else element_for(mesh.cell_type).quad_order
-    return ProblemSetup(mesh, regions, [stage], newton_options(case.solver), step_values, prov,
-                        quad_order=quad)  # fmt: skip
+    return actuator.build(
+        Actuator(mesh, sets, regions, supports, points, reactions, V, case.loading.increments,
+                 newton_options(case.solver), quad, prov, source=fname)
+    )  # fmt: skip

@@ -1,0 +1,210 @@
+"""One description of an actuator problem, and the one builder that turns it into the FE
+problem: a mesh, its regions (material and nominal field per cell set), its boundary sets,
+the supports and loads on them, the outputs (points, reactions) and the load.
+
+A mesh case (``problem = "mesh"``) is read into this description from its file; the built-in
+``bilayer`` produces it from its few numbers, so both run through the same ``build``.
+
+Loading: one stage ramps the load factor lam from 0 to 1 over ``increments`` reports: the
+nominal field of every region (``field_V_per_mm`` at full load), every prescribed
+displacement and every dead force. Outputs per report: the load (``voltage_V`` when there is
+a voltage, else ``load_factor``), ``NAME_u{x,y,z}_mm`` of each point (interpolated in the
+element holding it) and ``KEY`` = factor x (signed, or magnitude of) the total reaction of a
+component on a set.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from solver.fem.assembly import Region
+from solver.fem.boundary import BoundarySet, nodal_weights
+from solver.fem.constraints import Dirichlet, NodalForces, constant, ramp
+from solver.fem.elements import element_for
+from solver.fem.mesh import Mesh
+from solver.fem.newton import NewtonOptions, Report, Stage
+from solver.problems.common import ProblemSetup, reaction
+
+AXES = "xyz"
+
+
+class ActuatorError(ValueError):
+    """The description asks for something its mesh does not have (named in the message)."""
+
+
+@dataclass
+class Support:
+    """Conditions on one boundary set: components held at 0, prescribed displacements (mm,
+    ramped) and dead forces (N, the total on the set, ramped). Components are 0, 1, 2."""
+
+    set: str
+    fix: tuple[int, ...] = ()
+    displacement_mm: dict[int, float] = field(default_factory=dict)
+    force_N: dict[int, float] = field(default_factory=dict)
+    where: str = ""  # for messages, e.g. "boundary[2]"
+
+
+@dataclass
+class PointOutput:
+    """Report the displacement of the reference point ``at_mm`` as NAME_ux_mm, ... for the
+    given components."""
+
+    name: str
+    at_mm: tuple[float, float, float]
+    components: str = AXES
+
+
+@dataclass
+class ReactionOutput:
+    """Report ``factor`` x the total reaction of ``component`` on ``set`` as ``key`` (its
+    magnitude when ``magnitude``); ``factor`` undoes a symmetry (2 for a half model)."""
+
+    key: str
+    set: str
+    component: int
+    factor: float = 1.0
+    magnitude: bool = False
+
+
+@dataclass
+class Actuator:
+    """Everything the builder needs; ``source`` names the mesh in messages."""
+
+    mesh: Mesh
+    sets: dict[str, BoundarySet]
+    regions: dict[str, Region]
+    supports: list[Support]
+    points: list[PointOutput]
+    reactions: list[ReactionOutput]
+    voltage_V: float
+    increments: int
+    options: NewtonOptions
+    quad_order: int | None = None
+    provenance: dict = field(default_factory=dict)
+    source: str = "the mesh"
+    stage_name: str = "load"
+    report_voltage: bool = False  # report voltage_V even at 0 V (the built-in bilayer does)
+
+
+# --- points ------------------------------------------------------------------------------
+
+
+def locate(mesh: Mesh, at_mm: np.ndarray, tol: float = 1e-8) -> tuple[int, np.ndarray] | None:
+    """(element, shape-function values (nn,)) of the reference point ``at_mm``, or None when
+    no element holds it. Candidates by bounding box, then Newton on the element's map."""
+    elem = element_for(mesh.cell_type)
+    X = mesh.points[mesh.cells]
+    d = np.linalg.norm(mesh.points - at_mm, axis=1)
+    node = int(np.argmin(d))
+    if d[node] <= 1e-12 * max(float(np.abs(mesh.points).max()), 1.0):  # on a node: its value
+        e, a = np.argwhere(mesh.cells == node)[0]
+        return int(e), np.eye(elem.n_nodes)[a]
+    lo, hi = X.min(axis=1), X.max(axis=1)
+    size = np.linalg.norm(hi - lo, axis=1)
+    pad = 1e-6 * size[:, None]
+    cand = np.flatnonzero(((at_mm >= lo - pad) & (at_mm <= hi + pad)).all(axis=1))
+    start = elem.ref_nodes.mean(axis=0)
+    for e in cand:
+        xi = start.copy()
+        for _ in range(30):
+            N, dN = elem.shape(xi[None])
+            r = N[0] @ X[e] - at_mm
+            if np.linalg.norm(r) <= 1e-13 * max(size[e], 1.0):
+                break
+            xi = xi - np.linalg.solve(X[e].T @ dN[0], r)
+        N = elem.shape(xi[None])[0][0]
+        if _inside(mesh.cell_type, xi, tol) and np.linalg.norm(N @ X[e] - at_mm) <= 1e-9 * max(
+            size[e], 1.0
+        ):
+            return int(e), N
+    return None
+
+
+def _inside(cell_type: str, xi: np.ndarray, tol: float) -> bool:
+    x, y, z = xi
+    if cell_type.startswith("hexahedron"):
+        return bool(np.all(np.abs(xi) <= 1 + tol))
+    if cell_type.startswith("tetra"):
+        return bool(min(x, y, z, 1 - x - y - z) >= -tol)
+    return bool(min(x, y, 1 - x - y) >= -tol and abs(z) <= 1 + tol)
+
+
+# --- the builder -------------------------------------------------------------------------
+
+
+def _set(a: Actuator, name: str, where: str) -> BoundarySet:
+    if name not in a.sets:
+        raise ActuatorError(
+            f"{a.source}: {where}: boundary set {name!r} is not in the mesh (it has "
+            f"{sorted(a.sets) or 'no surface groups or node sets'})"
+        )
+    return a.sets[name]
+
+
+def build(a: Actuator) -> ProblemSetup:
+    """The FE problem of an actuator description."""
+    mesh = a.mesh
+    bcs, forces, moving = [], [], False
+    for s in a.supports:
+        bs = _set(a, s.set, s.where or f"support on {s.set!r}")
+        for c in s.fix:
+            bcs.append(Dirichlet(bs.nodes, c, constant(0.0), f"{s.set} fix {AXES[c]}"))
+        for c, v in s.displacement_mm.items():
+            bcs.append(Dirichlet(bs.nodes, c, ramp(0.0, v), f"{s.set} u_{AXES[c]}"))
+            moving |= v != 0.0
+        for c, total in s.force_N.items():
+            if bs.faces:
+                nodes, w = nodal_weights(mesh.points, bs.faces)
+            else:  # a bare node set: equal shares
+                nodes, w = bs.nodes, np.ones(len(bs.nodes))
+            share = total * w / w.sum()
+            forces.append(NodalForces(nodes, c, ramp(0.0 * share, share), f"{s.set} F_{AXES[c]}"))
+            moving |= total != 0.0
+    if not bcs:
+        raise ActuatorError(
+            f"{a.source}: no support fixes or prescribes anything: the body is free to move"
+        )
+    points = []
+    for p in a.points:
+        hit = locate(mesh, np.asarray(p.at_mm, float))
+        if hit is None:
+            lo, hi = mesh.points.min(axis=0), mesh.points.max(axis=0)
+            raise ActuatorError(
+                f"{a.source}: point {p.name!r} at {list(p.at_mm)} mm is outside the mesh "
+                f"(its box is {lo.round(6).tolist()} .. {hi.round(6).tolist()} mm)"
+            )
+        e, N = hit
+        points.append((p, mesh.cells[e], N))
+    reactions = [(r, _set(a, r.set, f"reaction {r.key!r}").nodes) for r in a.reactions]
+    V = a.voltage_V
+    electric = V > 0 and any(np.any(r.field_V_per_mm != 0) for r in a.regions.values())
+
+    def values(lam: float) -> dict:
+        return {"voltage_V": lam * V} if V > 0 or a.report_voltage else {"load_factor": lam}
+
+    stage = Stage(
+        name=a.stage_name,
+        n_reports=a.increments,
+        dirichlet=bcs,
+        forces=forces,
+        field_scale=(lambda lam: lam) if electric else (lambda lam: 0.0),
+        values=values,
+        # only the field moves, and it enters squared: predictors extrapolate in lam**2
+        even_in_lam=(electric or a.report_voltage) and not moving,
+    )
+
+    def step_values(rep: Report) -> dict:
+        out = dict(rep.values)
+        for p, nodes, N in points:
+            u = N @ rep.u[nodes]
+            out.update({f"{p.name}_u{c}_mm": float(u[AXES.index(c)]) for c in p.components})
+        for r, nodes in reactions:
+            f = r.factor * reaction(rep, nodes, r.component)
+            out[r.key] = abs(f) if r.magnitude else f
+        return out
+
+    return ProblemSetup(
+        mesh, a.regions, [stage], a.options, step_values, a.provenance, quad_order=a.quad_order
+    )
