@@ -18,6 +18,7 @@ COMMANDS = [
     "service.cli_calibrate",
     "service.cli_solve",
     "service.cli_sweep",
+    "service.cli_optimize",
     "service.cli_serve",
 ]
 

@@ -40,6 +40,7 @@ from typing import Any, Literal, NamedTuple
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from solver.case import CaseError, parse_case, read_spec_file
+from studies.optimize_spec import OptimizeSpec, check_optimize
 
 SHIPPED_DIR = Path(__file__).resolve().parent
 
@@ -74,6 +75,7 @@ class Study(BaseModel):
     base: dict[str, Any] = {}
     sweep: dict[str, list[Any]] = {}
     extra: list[Extra] = []
+    optimize: OptimizeSpec | None = None  # a design search (studies/optimize_spec.py)
 
 
 class ExpandedCase(NamedTuple):
@@ -216,6 +218,8 @@ def parse_study(data: dict[str, Any]) -> Study:
             bad = check_path(model, path)
             if bad:
                 errors.append({"field": f"extra[{i}].{_quoted(path)}", "message": bad})
+    if study.optimize is not None:
+        errors += check_optimize(study.optimize, study.base)[1]
     if errors:
         raise StudyError(errors)
     expand(study)  # every combination must be a valid case too
