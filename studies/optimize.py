@@ -13,8 +13,9 @@ load, or crashes its task is told to Optuna as a failed trial (``TrialState.FAIL
 reason in its ``message`` attribute; the search goes on.
 
 Constraints: each ``[lo, hi]`` becomes a violation ``max(lo - c, c - hi)`` stored as the
-trial's constraint (``Trial.set_constraint``: TPE and GP prefer feasible points) and used to pick the best trial (the best *feasible* trial; none if
-no trial is feasible). ``method = "bounded-scalar"`` runs SciPy's bounded Brent instead, one
+trial's constraint (``Trial.set_constraint``: TPE and GP prefer feasible points) and used to
+pick the best trial (the best *feasible* trial; none if no trial is feasible).
+``method = "bounded-scalar"`` runs SciPy's bounded Brent instead, one
 trial at a time, on the objective plus ``PENALTY`` times the violation.
 
 Storage: ``sqlite:///<out>/optuna.db`` (study name = the study's name), so an interrupted

@@ -39,6 +39,7 @@ solve.
 from __future__ import annotations
 
 import copy
+import json
 import math
 import re
 import types
@@ -315,7 +316,7 @@ def check_optimize(spec: OptimizeSpec, base: dict[str, Any]) -> tuple[Search | N
         directions.append(d)
     constraints = []
     for text, bounds in spec.constraints.items():
-        where = f"constraints.{_quoted(text)}"
+        where = f"constraints.{json.dumps(text)}"
         try:
             _, metric = parse_metric(text, objective=False)
         except ValueError as exc:
