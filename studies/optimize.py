@@ -60,8 +60,10 @@ def search_of(study: Study) -> Search:
 
 
 def fingerprint(study: Study) -> str:
-    """A hash of what decides a search's trials: the base case and the [optimize] table."""
+    """A hash of what decides a search's trials: the base case and the [optimize] table but
+    its budget (so a finished search can be extended by raising ``trials``)."""
     body = {"base": study.base, "optimize": study.optimize.model_dump(mode="json")}
+    body["optimize"].pop("trials")
     return hashlib.sha256(json.dumps(body, sort_keys=True).encode()).hexdigest()[:16]
 
 
@@ -335,13 +337,14 @@ def best_trials(study, search: Search) -> list:
 
 
 class Searcher:
-    """The ask-and-tell loop over an Optuna study in ``storage`` (an RDB URL)."""
+    """The ask-and-tell loop over an Optuna study in ``storage`` (an RDB URL; None: in
+    memory, not resumable)."""
 
     def __init__(
         self,
         search: Search,
         name: str,
-        storage: str,
+        storage: str | None,
         evaluator,
         *,
         fingerprint: str = "",
@@ -356,7 +359,9 @@ class Searcher:
         self.should_stop = should_stop or (lambda: False)
         self.t0 = time.monotonic()
         self.dists = _distributions(search)
-        storage_obj = optuna.storages.RDBStorage(storage)
+        storage_obj = (
+            optuna.storages.RDBStorage(storage) if storage else optuna.storages.InMemoryStorage()
+        )
         names = [s.study_name for s in optuna.get_all_study_summaries(storage_obj)]
         if name in names:
             study = optuna.load_study(study_name=name, storage=storage_obj)
@@ -387,7 +392,7 @@ class Searcher:
                 storage.set_trial_user_attr(t._trial_id, "interrupted", True)
                 storage.set_trial_user_attr(t._trial_id, "message", "interrupted: asked again")
                 storage.set_trial_state_values(t._trial_id, _optuna().trial.TrialState.FAIL)
-                self.study.enqueue_trial(dict(t.params), skip_if_exists=True)
+                self.study.enqueue_trial(dict(t.params))
 
     @property
     def done(self) -> int:

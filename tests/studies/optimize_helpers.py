@@ -54,14 +54,6 @@ def formula_task(case_data, case_key, out_dir, fields):
     return result
 
 
-def counting_solve_task(case_data, case_key, out_dir, fields):
-    """``solve_task`` that also logs each call (one line per solver call)."""
-    from studies.sweep import solve_task
-
-    _log(out_dir, case_key)
-    return solve_task(case_data, case_key, out_dir, fields)
-
-
 def _log(out_dir, key):
     with open(os.path.join(out_dir, "calls.log"), "a") as fh:
         fh.write(key + "\n")

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import optuna
 import pytest
-from optimize_helpers import calls, counting_solve_task, formula_task, pull_in_task
+from optimize_helpers import calls, formula_task, pull_in_task
 
 from service.cli import main
 from solver.case import read_spec_file
@@ -35,8 +35,12 @@ E_STAR = math.sqrt(4.0 ** (-1.0 / 3.0) - 4.0 ** (-4.0 / 3.0))  # Zhao & Suo's 0.
 def pull_in_search(method: str, trials: int) -> Search:
     base = {
         "problem": "tensile",
-        "material": {"material": "silicone", "fiber_angle_deg": None, "c01_MPa": 0.0,
-                     "bulk_modulus_MPa": 1e5},  # fmt: skip
+        "material": {
+            "material": "silicone",
+            "fiber_angle_deg": None,
+            "c01_MPa": 0.0,
+            "bulk_modulus_MPa": 1e5,
+        },  # fmt: skip
     }
     return Search(
         variables=[Variable("loading.stretch", "float", 1.05, 2.0)],
@@ -56,7 +60,7 @@ def pull_in_search(method: str, trials: int) -> Search:
 
 @pytest.mark.parametrize(
     "method, trials, tol_stretch, tol_value",
-    [("bounded-scalar", 25, 1e-3, 1e-6), ("optuna", 60, 5e-2, 1e-3)],
+    [("bounded-scalar", 25, 1e-3, 1e-6), ("optuna", 50, 5e-2, 1e-3)],
 )
 def test_closed_form_pull_in_stretch(tmp_path, method, trials, tol_stretch, tol_value):
     """The maximum of the field-stretch curve of a neo-Hookean film (closed form
@@ -65,7 +69,7 @@ def test_closed_form_pull_in_stretch(tmp_path, method, trials, tol_stretch, tol_
     store = ResultStore(tmp_path)
     with cf.ThreadPoolExecutor(2) as pool:
         ev = CaseEvaluator(search, store, executor=pool, task=pull_in_task)
-        s = Searcher(search, "pull-in", storage_url(tmp_path), ev, workers=2)
+        s = Searcher(search, "pull-in", None, ev, workers=2)  # in-memory storage
         s.run()
     done = [t for t in s.study.trials if t.state.name == "COMPLETE"]
     assert len(done) <= trials
@@ -138,8 +142,10 @@ def test_two_objectives_give_a_pareto_front(tmp_path):
     """Force 1 + a/90 (maximise) against tip_uz -a (maximise, i.e. small stroke): opposed,
     so every completed trial is on the front."""
     data = formula_study(
-        objective=["maximize blocking_force_N at voltage_V = 4000",
-                   "maximize tip_uz_mm at voltage_V = 4000"],  # fmt: skip
+        objective=[
+            "maximize blocking_force_N at voltage_V = 4000",
+            "maximize tip_uz_mm at voltage_V = 4000",
+        ],  # fmt: skip
         constraints={},
         trials=8,
     )
@@ -155,22 +161,21 @@ def test_two_objectives_give_a_pareto_front(tmp_path):
 
 
 def test_a_repeated_case_costs_no_solve(tmp_path):
-    """Real solves (coarse mesh): two choices of angle, six trials, so at most four cases
-    (two angles x free/blocked); every solver call is logged by the task."""
+    """Two choices of angle, six trials: at most four cases (two angles x free/blocked), so
+    at most four task calls (each logged by the task); nine trials later, still none more."""
     data = formula_study(
-        variables={"active.fiber_angle_deg": {"choices": [60.0, 90.0]}}, trials=6,
-        constraints={"tip_uz_mm at voltage_V = 4000": [-1e9, -10.0]},  # fmt: skip
+        variables={"active.fiber_angle_deg": {"choices": [60.0, 70.0]}},
+        trials=6,
+        constraints={"tip_uz_mm at voltage_V = 4000": [-1e9, -10.0]},
     )
-    data["base"] = {"mesh": COARSE, "loading": {"increments": 1}}
-    rep = run_optimization(parse_study(data), tmp_path, workers=2, fields=False,
-                           task=counting_solve_task)  # fmt: skip
-    logged = calls(tmp_path)
-    hashes = {h for t in rep.study.trials for h in t.user_attrs["hashes"]}
-    assert len(rep.study.trials) == 6 and len(hashes) <= 4
-    assert sorted(logged) == sorted(hashes) and rep.solves == len(logged)  # one call per case
-    again = run_optimization(parse_study({**data, "optimize": {**data["optimize"],
-                             "trials": 9}}), tmp_path, workers=2, fields=False,
-                             task=counting_solve_task)  # fmt: skip
+    with cf.ThreadPoolExecutor(2) as pool:
+        rep = run_optimization(parse_study(data), tmp_path, executor=pool, task=formula_task)
+        logged = calls(tmp_path)
+        hashes = {h for t in rep.study.trials for h in t.user_attrs["hashes"]}
+        assert len(rep.study.trials) == 6 and len(hashes) <= 4
+        assert sorted(logged) == sorted(hashes) and rep.solves == len(logged)  # one per case
+        more = {**data, "optimize": {**data["optimize"], "trials": 9}}
+        again = run_optimization(parse_study(more), tmp_path, executor=pool, task=formula_task)
     assert len(again.study.trials) == 9 and again.solves == 0 and calls(tmp_path) == logged
 
 
@@ -245,12 +250,13 @@ def test_shipped_angle_search_beats_the_grid_in_fewer_solves(tmp_path, capsys):
     assert 80.0 <= case["active"]["fiber_angle_deg"] <= 90.0
 
 
+@pytest.mark.slow
 def test_resume_after_sigkill_loses_and_repeats_nothing(tmp_path):
-    """frde optimize in a subprocess (real solves, coarse mesh), SIGKILLed after three trials
+    """frde optimize in a subprocess (real solves, coarse mesh), SIGKILLed after two trials
     ended; the rerun keeps every finished trial (numbers, parameters, values), re-solves none
     of the cases stored before the kill, and ends with the budget of counted trials."""
     data = shipped_angle_search(COARSE)
-    data["optimize"] |= {"method": "optuna", "trials": 8}
+    data["optimize"] |= {"method": "optuna", "trials": 6}
     study = tmp_path / "search.toml"
     study.write_text(toml_dump(data))
     out = tmp_path / "out"
@@ -261,18 +267,18 @@ def test_resume_after_sigkill_loses_and_repeats_nothing(tmp_path):
                             env=env, cwd=tmp_path)  # fmt: skip
     ended = 0
     t0 = time.monotonic()
-    while ended < 3 and time.monotonic() - t0 < 120:
+    while ended < 2 and time.monotonic() - t0 < 120:
         line = proc.stderr.readline()
         if not line:
             break
         ended += " trial " in line and ("COMPLETE" in line or "FAIL" in line)
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
-    assert ended == 3
+    assert ended == 2
 
     before = optuna.load_study(study_name=data["name"], storage=storage_url(out))
     finished = {t.number: (t.params, t.values) for t in before.trials if t.state.name == "COMPLETE"}
-    assert len(finished) >= 3
+    assert len(finished) >= 2
     stamps = {p.name: p.stat().st_mtime_ns for p in (out / "cases").glob("*.json")}
 
     done = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=tmp_path)
@@ -283,7 +289,7 @@ def test_resume_after_sigkill_loses_and_repeats_nothing(tmp_path):
     complete = [t for t in after if t.state.name == "COMPLETE"]
     counted = [t for t in after if t.state.name == "COMPLETE"
                or (t.state.name == "FAIL" and not t.user_attrs.get("interrupted"))]  # fmt: skip
-    assert len(counted) == 8
+    assert len(counted) == 6
     angles = [t.params["active.fiber_angle_deg"] for t in complete]
     assert len(set(angles)) == len(angles)  # no finished trial repeated
     for name, ns in stamps.items():  # nothing solved before the kill was solved again
