@@ -104,6 +104,32 @@ class TrialOutcome:
     error: str = ""
 
 
+def outcome(
+    search: Search, number: int, needed: list[str], hashes: list[str], results: dict
+) -> TrialOutcome:
+    """A trial's outcome from the results (dicts, or error strings) of its cases ``needed``;
+    ``hashes`` names the case of each metric of ``search.metrics``."""
+    if not hashes:  # the trial's cases could not even be built: needed[0] says why
+        return TrialOutcome(number, error=str(results[needed[0]]))
+    res = TrialOutcome(number, hashes=needed)
+    errors = []
+    for metric, key in zip(search.metrics, hashes, strict=True):
+        r = results[key]
+        if isinstance(r, str):
+            errors.append(r)
+            continue
+        value = metric.pick(r.get("steps") or []) if r.get("status") in OK_STATUSES else None
+        res.values[metric.text] = value
+        if value is None:
+            why = r.get("message") or "no such step"
+            errors.append(f"{metric.text}: not reported (status {r.get('status')}: {why})")
+    for key in needed:
+        if isinstance(results[key], str):
+            errors.append(results[key])
+    res.error = "; ".join(dict.fromkeys(errors))
+    return res
+
+
 class CaseEvaluator:
     """Runs trials' cases through ``task`` on an executor; a case already stored costs nothing.
 
@@ -176,24 +202,7 @@ class CaseEvaluator:
         return out
 
     def _outcome(self, number: int, needed: list[str], hashes: list[str]) -> TrialOutcome:
-        res = TrialOutcome(number, hashes=needed)
-        errors = []
-        for metric, key in zip(self.search.metrics, hashes, strict=True):
-            r = self.results[key]
-            if isinstance(r, str):
-                errors.append(r)
-                continue
-            value = metric.pick(r.get("steps") or []) if r.get("status") in OK_STATUSES else None
-            res.values[metric.text] = value
-            if value is None:
-                why = r.get("message") or "no such step"
-                errors.append(f"{metric.text}: not reported (status {r.get('status')}: {why})")
-        for key in needed:
-            r = self.results[key]
-            if isinstance(r, str):
-                errors.append(r)
-        res.error = "; ".join(dict.fromkeys(errors))
-        return res
+        return outcome(self.search, number, needed, hashes, self.results)
 
     def wait(self) -> list[TrialOutcome]:
         """Block until at least one started trial has all its cases; return those trials."""
@@ -337,14 +346,14 @@ def best_trials(study, search: Search) -> list:
 
 
 class Searcher:
-    """The ask-and-tell loop over an Optuna study in ``storage`` (an RDB URL; None: in
-    memory, not resumable)."""
+    """The ask-and-tell loop over an Optuna study in ``storage`` (an RDB URL or an Optuna
+    storage; None: in memory, not resumable)."""
 
     def __init__(
         self,
         search: Search,
         name: str,
-        storage: str | None,
+        storage: Any,
         evaluator,
         *,
         fingerprint: str = "",
@@ -359,9 +368,12 @@ class Searcher:
         self.should_stop = should_stop or (lambda: False)
         self.t0 = time.monotonic()
         self.dists = _distributions(search)
-        storage_obj = (
-            optuna.storages.RDBStorage(storage) if storage else optuna.storages.InMemoryStorage()
-        )
+        if storage is None:
+            storage_obj = optuna.storages.InMemoryStorage()
+        elif isinstance(storage, str):
+            storage_obj = optuna.storages.RDBStorage(storage)
+        else:
+            storage_obj = storage
         names = [s.study_name for s in optuna.get_all_study_summaries(storage_obj)]
         if name in names:
             study = optuna.load_study(study_name=name, storage=storage_obj)

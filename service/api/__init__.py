@@ -11,7 +11,7 @@ from fastapi import FastAPI
 from fastapi.openapi.utils import get_openapi
 from pydantic import TypeAdapter
 
-from service.api import health, jobs, problems, studies
+from service.api import health, jobs, optimizations, problems, studies
 from service.api.middleware import BearerAuth, BodyLimit
 from service.settings import Settings
 from service.store import Store
@@ -63,7 +63,9 @@ def create_app(settings: Settings | None = None, store: Store | None = None) -> 
                     log.exception("reaping expired leases failed")
 
         task = asyncio.create_task(reaper())
+        await asyncio.to_thread(optimizations.manager(app).resume_all)  # searches left running
         yield
+        await asyncio.to_thread(optimizations.manager(app).shutdown)
         task.cancel()
         with contextlib.suppress(asyncio.CancelledError):
             await task
@@ -78,7 +80,7 @@ def create_app(settings: Settings | None = None, store: Store | None = None) -> 
     app.state.settings = settings
     app.state.store = store
     problems.install(app)
-    for router in (jobs.router, studies.router, health.router):
+    for router in (jobs.router, studies.router, optimizations.router, health.router):
         app.include_router(router, prefix="/v1")
     app.include_router(health.router)  # /healthz at the root too, for probes
     app.add_middleware(BodyLimit, limit=settings.limits.max_body_bytes)
