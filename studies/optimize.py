@@ -404,7 +404,8 @@ class Searcher:
                 storage.set_trial_user_attr(t._trial_id, "interrupted", True)
                 storage.set_trial_user_attr(t._trial_id, "message", "interrupted: asked again")
                 storage.set_trial_state_values(t._trial_id, _optuna().trial.TrialState.FAIL)
-                self.study.enqueue_trial(dict(t.params))
+                if self.search.method != "bounded-scalar":  # Brent's replay asks it itself
+                    self.study.enqueue_trial(dict(t.params))
 
     @property
     def done(self) -> int:
@@ -487,6 +488,8 @@ class Searcher:
             raise _BudgetSpent
         self.study.enqueue_trial(params)
         trial = self.study.ask(self.dists)
+        if trial.params != params:  # a stale enqueued trial (from another run): not ours
+            raise RuntimeError(f"asked for {params}, got trial {trial.number} at {trial.params}")
         self.evaluator.start(trial.number, dict(trial.params))
         (outcome,) = self.evaluator.wait()
         self._tell(trial, outcome)

@@ -351,3 +351,52 @@ def test_integer_and_choice_variables_follow_the_field_type():
     assert kinds["active.fiber_angle_deg"] == ("float", 0.0, 90.0, None)  # a float field
     assert kinds["active.material"][0] == "choice"
     assert kinds["geometry.active_thickness_mm"] == ("float", 0.1, 0.5, 0.1)
+
+
+class _Dies(Exception):
+    pass
+
+
+class _HomogeneousEvaluator:
+    """pull_in_task in this thread; raises _Dies at the ``die_at``-th start (a killed run)."""
+
+    def __init__(self, search, root, die_at=None):
+        self.search, self.root, self.die_at, self.n = search, root, die_at, 0
+        self.done = []
+
+    def start(self, number, params):
+        self.n += 1
+        if self.n == self.die_at:
+            raise _Dies
+        from studies.optimize import TrialOutcome, trial_cases
+
+        cases, keys = trial_cases(self.search, params)
+        r = pull_in_task(cases[keys[0]].model_dump(mode="json"), keys[0], str(self.root), False)
+        self.done.append(TrialOutcome(number, {"normalized_field": r["steps"][-1][
+            "normalized_field"]}, [keys[0]]))  # fmt: skip
+
+    def wait(self):
+        out, self.done = self.done, []
+        return out
+
+    def close(self, cancel=False):
+        pass
+
+
+def test_bounded_scalar_resumes_to_the_same_answer(tmp_path):
+    """Brent is deterministic: killed at its 6th trial and resumed, it ends where an
+    uninterrupted run ends, reusing the finished trials (no two share a stretch)."""
+    search = pull_in_search("bounded-scalar", 12)
+    whole = Searcher(search, "p", None, _HomogeneousEvaluator(search, tmp_path))
+    whole.run()
+    url = storage_url(tmp_path)
+    with pytest.raises(_Dies):
+        Searcher(search, "p", url, _HomogeneousEvaluator(search, tmp_path, die_at=6)).run()
+    resumed = Searcher(search, "p", url, _HomogeneousEvaluator(search, tmp_path))
+    trials = resumed.study.trials
+    assert [t.state.name for t in trials] == ["COMPLETE"] * 5 + ["FAIL"]  # marked interrupted
+    resumed.run()
+    done = [t for t in resumed.study.trials if t.state.name == "COMPLETE"]
+    want = [t for t in whole.study.trials if t.state.name == "COMPLETE"]
+    assert [t.params for t in done] == [t.params for t in want]
+    assert [t.values for t in done] == [t.values for t in want]
