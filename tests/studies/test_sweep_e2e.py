@@ -174,7 +174,8 @@ def test_the_largest_cases_start_first(tmp_path):
     so that a long solve does not start last while the other workers sit idle."""
     study_file = tmp_path / "sizes.toml"
     study_file.write_text(
-        TINY.split("[sweep]")[0] + '[sweep]\n"mesh.elements_length" = [4, 12, 8]\n'
+        TINY.split("[sweep]")[0]
+        + '[sweep]\n"mesh.elements_length" = [4, 12, 8]\n'
     )
     submitted = []
     with cf.ThreadPoolExecutor(1) as pool:
