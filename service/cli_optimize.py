@@ -52,12 +52,14 @@ class TrialProgress:
             self.stream.write(f"{ev.total} trials: {ev.done} already done\n")
         elif ev.kind == "trial":
             what = _fmt(ev.values) if ev.state == "COMPLETE" else ev.message
+            best = f"front of {ev.front}" if ev.front else f"best {_fmt(ev.best)}"
             self.stream.write(
                 f"[{ev.done}/{ev.total}] {ev.seconds:6.0f} s  trial {ev.number}: {ev.state} "
-                f"{what}  (best {_fmt(ev.best)})\n"
+                f"{what}  ({best})\n"
             )
         elif ev.kind == "finish":
-            self.stream.write(f"finished in {ev.seconds:.0f} s, best {_fmt(ev.best)}\n")
+            best = f"a front of {ev.front}" if ev.front else f"best {_fmt(ev.best)}"
+            self.stream.write(f"finished in {ev.seconds:.0f} s, {best}\n")
         self.stream.flush()
 
 

@@ -255,6 +255,7 @@ class Event:
     best: list[float] | None = None
     message: str = ""
     seconds: float = 0.0
+    front: int = 0  # two objectives: trials on the feasible Pareto front so far
 
 
 def _optuna():
@@ -415,6 +416,9 @@ class Searcher:
         best = best_trials(self.study, self.search)
         return list(best[0].values) if len(best) == 1 and len(self.search.directions) == 1 else None
 
+    def _front(self) -> int:
+        return len(best_trials(self.study, self.search)) if len(self.search.directions) > 1 else 0
+
     def _tell(self, trial, outcome: TrialOutcome) -> None:
         TrialState = _optuna().trial.TrialState
         trial.set_user_attr("hashes", outcome.hashes)
@@ -443,6 +447,7 @@ class Searcher:
                 self._best_values(),
                 outcome.error,
                 time.monotonic() - self.t0,
+                self._front(),
             )
         )
 
@@ -462,6 +467,7 @@ class Searcher:
                 self.search.trials,
                 best=self._best_values(),
                 seconds=time.monotonic() - self.t0,
+                front=self._front(),
             )  # fmt: skip
         )
 
