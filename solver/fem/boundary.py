@@ -44,14 +44,9 @@ def _face_polys(cell_type: str, x, y):
 
 def face_shape(cell_type: str, xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """N (n, nn) and dN/dxi (n, nn, 2) of a face type at reference points xi (n, 2)."""
-    N = np.stack(_face_polys(cell_type, *xi.T), axis=-1)
-    h = 1e-30
-    dN = np.empty(N.shape + (2,))
-    for k in range(2):
-        z = xi.astype(complex)
-        z[:, k] += 1j * h
-        dN[:, :, k] = np.stack(_face_polys(cell_type, *z.T), axis=-1).imag / h
-    return N, dN
+    from solver.fem.elements import polynomial_shape
+
+    return polynomial_shape(_face_polys, cell_type, np.atleast_2d(np.asarray(xi, float)))
 
 
 def face_rule(cell_type: str) -> tuple[np.ndarray, np.ndarray]:

@@ -110,17 +110,22 @@ _POLYS = {"tetra": _tet_polys, "tetra10": _tet_polys, "wedge": _wedge_polys,
           "wedge15": _wedge_polys}  # fmt: skip
 
 
-def _polynomial_shape(cell_type: str, xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """N (n, nn) and dN/dxi (n, nn, 3) of a polynomial element; derivatives by complex step."""
-    f = _POLYS[cell_type]
-    N = np.stack(f(cell_type, *xi.T), axis=-1)
+def polynomial_shape(polys, cell_type: str, xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """N (n, nn) and dN/dxi (n, nn, d) at xi (n, d) of shape functions given as polynomials
+    ``polys(cell_type, *coordinates) -> [N_a]``; the derivatives by the complex step, exact to
+    round-off for polynomials (no subtraction, so any step that small works)."""
+    N = np.stack(polys(cell_type, *xi.T), axis=-1)
     h = 1e-30
-    dN = np.empty(N.shape + (3,))
-    for k in range(3):
+    dN = np.empty(N.shape + (xi.shape[1],))
+    for k in range(xi.shape[1]):
         z = xi.astype(complex)
         z[:, k] += 1j * h
-        dN[:, :, k] = np.stack(f(cell_type, *z.T), axis=-1).imag / h
+        dN[:, :, k] = np.stack(polys(cell_type, *z.T), axis=-1).imag / h
     return N, dN
+
+
+def _polynomial_shape(cell_type: str, xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    return polynomial_shape(_POLYS[cell_type], cell_type, xi)
 
 
 def tet_rule(points: int) -> tuple[np.ndarray, np.ndarray]:

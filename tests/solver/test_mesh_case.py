@@ -384,3 +384,21 @@ increments = 1
     assert any("end_uz_mm changes by" in w for w in check["warnings"])
     assert not any("end_uy_mm" in w for w in check["warnings"])  # zero but for round-off
     assert "end_uz_mm" in proc.stderr and "DOFs" in proc.stderr
+
+
+def test_refined_case_doubles_every_direction_and_compare_takes_the_largest_change():
+    from solver.mesh_check import compare, refined_case
+
+    c = refined_case({"active": {"fiber_angle_deg": 0.0}, "loading": {"tip": "blocked"}})
+    m = c.mesh
+    assert (m.elements_length, m.elements_width, m.elements_per_layer) == (96, 32, 4)
+    assert m.elements_active_layer == 12 and m.grading_width == 1.0  # grading kept
+    coarse = {"steps": [{"voltage_V": 1.0, "a_mm": 1.0, "f_N": 0.0}, {"voltage_V": 2.0,
+              "a_mm": 2.0, "f_N": 1e-20}]}  # fmt: skip
+    fine = {"steps": [{"voltage_V": 1.0, "a_mm": 1.1, "f_N": 0.0}, {"voltage_V": 2.0,
+            "a_mm": 2.0, "f_N": 2e-20}]}  # fmt: skip
+    out = compare(coarse, fine)
+    assert out["outputs"]["a_mm"]["relative_change"] == pytest.approx(0.1 / 2.0)
+    assert out["outputs"]["f_N"]["relative_change"] == pytest.approx(1e-20 / 2e-20)
+    assert [w.split()[0] for w in out["warnings"]] == ["a_mm", "f_N"]
+    assert "voltage_V" not in out["outputs"]
