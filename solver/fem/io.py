@@ -54,6 +54,8 @@ XDMF_TOPOLOGY = {
     "hexahedron27": "Hexahedron_27",
     "tetra": "Tetrahedron",
     "tetra10": "Tetrahedron_10",
+    "wedge": "Wedge",
+    "wedge15": "Wedge_15",
 }
 _XDMF_ATTRIBUTE = {(): "Scalar", (3,): "Vector", (3, 3): "Tensor", (6,): "Tensor6"}
 _RESERVED_ATTR_PREFIX = "frde_"

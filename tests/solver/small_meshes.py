@@ -23,6 +23,10 @@ HEX27_OFFSETS = np.array([
 ])
 # VTK tetra10 edge nodes: midpoints of these corner pairs
 TETRA10_EDGES = [(0, 1), (1, 2), (2, 0), (0, 3), (1, 3), (2, 3)]
+# VTK wedge15 edge nodes: the two triangles' edges, then the three vertical edges
+WEDGE15_EDGES = [(0, 1), (1, 2), (2, 0), (3, 4), (4, 5), (5, 3), (0, 3), (1, 4), (2, 5)]
+# each lattice cube split in two prisms along Z, their bottom triangles counter-clockwise
+PRISMS = [[(0, 0, 0), (2, 0, 0), (0, 2, 0)], [(2, 0, 0), (2, 2, 0), (0, 2, 0)]]
 
 
 def _compact(lattice_cells: np.ndarray, spacing) -> tuple[np.ndarray, np.ndarray]:
@@ -60,13 +64,22 @@ def box_mesh(cell_type: str, n=(2, 1, 2), size=(1.0, 0.7, 0.3), jitter: float = 
                 v += [(v[i] + v[j]) // 2 for i, j in TETRA10_EDGES]
             tets.append(v)
         lattice = (origins[:, None] + np.array(tets)[None]).reshape(-1, len(tets[0]), 3)
+    elif cell_type in ("wedge", "wedge15"):
+        wedges = []
+        for tri in PRISMS:
+            v = [np.array(p) for p in tri] + [np.array(p) + (0, 0, 2) for p in tri]
+            if cell_type == "wedge15":
+                v += [(v[i] + v[j]) // 2 for i, j in WEDGE15_EDGES]
+            wedges.append(v)
+        lattice = (origins[:, None] + np.array(wedges)[None]).reshape(-1, len(wedges[0]), 3)
     else:
         raise ValueError(cell_type)
     points, cells = _compact(lattice, spacing)
     if jitter:
         rng = np.random.default_rng(seed)
         points = points + jitter * spacing.min() * rng.uniform(-0.5, 0.5, points.shape)
-    zc = points[cells[:, : (8 if cell_type.startswith("hex") else 4)], 2].mean(axis=1)
+    corners = {"hex": 8, "tet": 4, "wed": 6}[cell_type[:3]]
+    zc = points[cells[:, :corners], 2].mean(axis=1)
     top = zc > size[2] / 2
     return Mesh(points=points, cells=cells.astype(np.int64), cell_type=cell_type,
                 regions={"bottom": np.flatnonzero(~top), "top": np.flatnonzero(top)})

@@ -149,8 +149,10 @@ def test_patch_test_homogeneous_stretch_is_reproduced_to_round_off(tmp_path, cel
         "reaction": [{"name": "pull", "set": "x1", "component": "x"}],
         "loading": {"increments": 2},
     })  # fmt: skip
-    r = solve_case(case)
+    r = solve_case(case, fields_path=tmp_path / "f.h5")
     assert r["status"] == "completed", r["message"]
+    topology = {"tetra10": "Tetrahedron_10", "wedge15": "Wedge_15"}[cell_type]
+    assert f'TopologyType="{topology}"' in (tmp_path / "f.xdmf").read_text()
     mat = case.regions["body"].build()
     hom = uniaxial(mat, stretch=[stretch])
     s = r["steps"][-1]

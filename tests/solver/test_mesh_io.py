@@ -130,17 +130,17 @@ def test_errors_name_the_problem():
     m = meshio.Mesh(mesh.points, [("tetra", mesh.cells), ("hexahedron", hexes.cells[:1])])
     with pytest.raises(ValueError, match=r"mixed volume cell types.*hexahedron.*tetra"):
         from_meshio(m)
-    wedge = meshio.Mesh(np.zeros((6, 3)), [("wedge", np.arange(6)[None])])
-    with pytest.raises(ValueError, match="unsupported volume cell type 'wedge'"):
-        from_meshio(wedge)
+    pyramid = meshio.Mesh(np.zeros((5, 3)), [("pyramid", np.arange(5)[None])])
+    with pytest.raises(ValueError, match="unsupported volume cell type 'pyramid'"):
+        from_meshio(pyramid)
     tri = meshio.Mesh(np.zeros((3, 3)), [("triangle", np.arange(3)[None])])
     with pytest.raises(ValueError, match=r"no volume cells.*triangle"):
         from_meshio(tri)
     flat = meshio.Mesh(np.zeros((4, 2)), [("tetra", np.arange(4)[None])])
     with pytest.raises(ValueError, match="3D points"):
         from_meshio(flat)
-    bad = Mesh(mesh.points, mesh.cells, "wedge")
-    with pytest.raises(ValueError, match="unsupported cell type 'wedge'"):
+    bad = Mesh(mesh.points, mesh.cells, "pyramid")
+    with pytest.raises(ValueError, match="unsupported cell type 'pyramid'"):
         to_meshio(bad)
 
 
