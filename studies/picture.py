@@ -1,0 +1,216 @@
+"""The deformed-shape picture of one solve: its boundary surface, moved by the displacement of a
+step, coloured by a field (PNG, matplotlib's Agg canvas, written atomically).
+
+Input is a results file of ``solver.fem.io.write_results`` (``/mesh``, ``/fields``). The picture
+has two panels: a 3-D view of the deformed surface and a side view (the X-Z projection, the
+plane a bilayer bends in), both coloured by the same field with one colour bar:
+
+- ``"displacement"`` (default): the displacement magnitude |u| in mm, averaged over each face's
+  nodes;
+- any scalar element field of the file (``"J"``, ...), per element, taken for its boundary faces.
+
+Faces are drawn with their mid-side nodes (hex20/hex27/tet10), so bent quadratic elements look
+curved, not faceted. ``render`` returns a ``Picture`` with where the side view was drawn (its
+pixel box and data limits), so a test can check what the pixels show against the coordinates.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+# corner faces (outward, VTK order) and the mid-edge node of each corner pair
+_HEX_FACES = ((0, 3, 2, 1), (4, 5, 6, 7), (0, 1, 5, 4), (1, 2, 6, 5), (2, 3, 7, 6), (3, 0, 4, 7))
+_HEX_EDGES = ((0, 1), (1, 2), (2, 3), (3, 0), (4, 5), (5, 6), (6, 7), (7, 4),
+              (0, 4), (1, 5), (2, 6), (3, 7))  # fmt: skip  (hex20/27 nodes 8..19)
+_TET_FACES = ((0, 2, 1), (0, 1, 3), (1, 2, 3), (0, 3, 2))
+_TET_EDGES = ((0, 1), (1, 2), (0, 2), (0, 3), (1, 3), (2, 3))  # tet10 nodes 4..9
+_TOPOLOGY = {
+    "hexahedron": (_HEX_FACES, None),
+    "hexahedron20": (_HEX_FACES, _HEX_EDGES),
+    "hexahedron27": (_HEX_FACES, _HEX_EDGES),
+    "tetra": (_TET_FACES, None),
+    "tetra10": (_TET_FACES, _TET_EDGES),
+}
+WIDTH_PX, HEIGHT_PX, DPI = 960, 720, 120
+
+
+@dataclass(frozen=True)
+class Picture:
+    """What was drawn: the file, its size, the deformed extents (mm, (3, 2) min/max of X, Y,
+    Z), and the side view's pixel box (left, top, right, bottom; y down) and limits (mm)."""
+
+    path: Path
+    width_px: int
+    height_px: int
+    extent_mm: np.ndarray
+    side_box_px: tuple[float, float, float, float]
+    side_xlim_mm: tuple[float, float]
+    side_zlim_mm: tuple[float, float]
+    field: str
+
+
+def boundary_faces(cells: np.ndarray, cell_type: str) -> tuple[np.ndarray, list[np.ndarray]]:
+    """The faces that belong to one element only: (element index per face (n_faces,), the
+    node indices of each face polygon in order, mid-side nodes included where there are)."""
+    if cell_type not in _TOPOLOGY:
+        raise ValueError(f"cannot draw cell type {cell_type!r}; supported: {', '.join(_TOPOLOGY)}")
+    faces, edges = _TOPOLOGY[cell_type]
+    ncorner = 8 if faces is _HEX_FACES else 4
+    mid = {frozenset(e): ncorner + i for i, e in enumerate(edges)} if edges else None
+    seen: dict[tuple[int, ...], list[tuple[int, int]]] = {}
+    for f, face in enumerate(faces):
+        keys = np.sort(cells[:, face], axis=1)
+        for e, key in enumerate(map(tuple, keys)):
+            seen.setdefault(key, []).append((e, f))
+    owners, polys = [], []
+    for hits in seen.values():
+        if len(hits) != 1:
+            continue
+        e, f = hits[0]
+        face = faces[f]
+        local: list[int] = []
+        for a, b in zip(face, face[1:] + face[:1], strict=True):
+            local.append(a)
+            if mid is not None:
+                local.append(mid[frozenset((a, b))])
+        owners.append(e)
+        polys.append(cells[e, local])
+    return np.asarray(owners, dtype=int), polys
+
+
+def _colour_values(data: dict, step: int, owners, polys, field: str) -> tuple[np.ndarray, str]:
+    if field == "displacement":
+        mag = np.linalg.norm(data["displacement_mm"][step], axis=1)
+        return np.array([mag[p].mean() for p in polys]), "|u| (mm)"
+    fields = data["fields"]
+    if field not in fields or fields[field].ndim != 2:
+        scalar = [k for k, v in fields.items() if v.ndim == 2]
+        raise ValueError(
+            f"field {field!r} is not a scalar element field of this file; choose "
+            f"'displacement' or one of {scalar}"
+        )
+    return fields[field][step][owners], field
+
+
+def _savefig_atomic(fig, path: Path) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=DPI, format="png")
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def render(
+    fields_h5: str | os.PathLike,
+    out_png: str | os.PathLike,
+    *,
+    field: str = "displacement",
+    step: int = -1,
+    title: str | None = None,
+) -> Picture:
+    """Draw step ``step`` (default: the last) of ``fields_h5`` into ``out_png`` (960 x 720 px)."""
+    from matplotlib import colormaps
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.cm import ScalarMappable
+    from matplotlib.collections import PolyCollection
+    from matplotlib.colors import Normalize
+    from matplotlib.figure import Figure
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    from solver.fem.io import read_results
+
+    data = read_results(fields_h5)
+    mesh = data["mesh"]
+    u = data["displacement_mm"]
+    if not len(u):
+        raise ValueError(f"{fields_h5} holds no converged step to draw")
+    step = range(len(u))[step]
+    x = mesh.points + u[step]
+    owners, polys = boundary_faces(mesh.cells, mesh.cell_type)
+    values, label = _colour_values(data, step, owners, polys, field)
+    used = np.unique(np.concatenate(polys))
+    lo, hi = x[used].min(axis=0), x[used].max(axis=0)
+    norm = Normalize(*(np.nanmin(values), np.nanmax(values)))
+    if norm.vmin == norm.vmax:
+        norm = Normalize(norm.vmin - 1e-12, norm.vmax + 1e-12)
+    colours = colormaps["viridis"](norm(values))
+
+    fig = Figure(figsize=(WIDTH_PX / DPI, HEIGHT_PX / DPI), dpi=DPI)
+    FigureCanvasAgg(fig)
+    ax3 = fig.add_axes((0.02, 0.40, 0.80, 0.56), projection="3d")
+    side = fig.add_axes((0.09, 0.08, 0.72, 0.26))
+    cax = fig.add_axes((0.86, 0.12, 0.025, 0.76))
+
+    # 3-D: back faces first is matplotlib's job (depth sort); keep thin bodies visible
+    ax3.add_collection3d(
+        Poly3DCollection([x[p] for p in polys], facecolors=colours, edgecolors=(0, 0, 0, 0.25),
+                         linewidths=0.3)  # fmt: skip
+    )
+    span = np.maximum(hi - lo, 1e-9)
+    pad = 0.02 * span.max()
+    for setlim, a, b in zip((ax3.set_xlim, ax3.set_ylim, ax3.set_zlim), lo, hi, strict=True):
+        setlim(a - pad, b + pad)
+    ax3.set_box_aspect(np.maximum(span, 0.12 * span.max()))
+    ax3.view_init(elev=22, azim=-60)
+    ax3.set_xlabel("X (mm)", fontsize="small")
+    ax3.set_ylabel("Y (mm)", fontsize="small")
+    ax3.set_zlabel("Z (mm)", fontsize="small")
+    ax3.tick_params(labelsize="x-small")
+
+    # side view: the X-Z projection, drawn deepest-Y first so the near faces are on top
+    order = np.argsort([-x[p, 1].mean() for p in polys])
+    side.add_collection(
+        PolyCollection([x[polys[i]][:, [0, 2]] for i in order], facecolors=colours[order],
+                       edgecolors=(0, 0, 0, 0.3), linewidths=0.3)  # fmt: skip
+    )
+    mx, mz = 0.03 * span[0], 0.08 * max(span[2], 1e-3 * span[0])
+    side.set_xlim(lo[0] - mx, hi[0] + mx)
+    side.set_ylim(lo[2] - mz, hi[2] + mz)
+    if span[2] >= 0.1 * span[0]:
+        side.set_aspect("equal", adjustable="box")
+    side.set_xlabel("X (mm)", fontsize="small")
+    side.set_ylabel("Z (mm)", fontsize="small")
+    side.tick_params(labelsize="x-small")
+    side.set_title("side view (X-Z)", fontsize="small", loc="left")
+
+    fig.colorbar(ScalarMappable(norm=norm, cmap="viridis"), cax=cax, label=label)
+    steps = data["steps"]
+    load = next((f"{k} = {steps[k][step]:.6g}" for k in ("voltage_V", "stretch") if k in steps), "")
+    fig.suptitle(title or f"deformed shape, step {step + 1} of {len(u)}" + (f", {load}" if load
+                 else ""), fontsize="medium")  # fmt: skip
+
+    fig.canvas.draw()  # fixes the side view's box (equal aspect shrinks it)
+    bb = side.get_window_extent()
+    h = fig.bbox.height
+    box = (float(bb.x0), float(h - bb.y1), float(bb.x1), float(h - bb.y0))
+    out = Path(out_png)
+    _savefig_atomic(fig, out)
+    return Picture(
+        path=out,
+        width_px=int(round(fig.bbox.width)),
+        height_px=int(round(h)),
+        extent_mm=np.stack([lo, hi], axis=1),
+        side_box_px=box,
+        side_xlim_mm=tuple(map(float, side.get_xlim())),
+        side_zlim_mm=tuple(map(float, side.get_ylim())),
+        field=label,
+    )
+
+
+def cached(fields_h5: str | os.PathLike, field: str = "displacement") -> Path:
+    """The picture beside ``fields_h5`` (``<stem>.<field>.png``), drawn when it is missing or
+    older than the fields file."""
+    src = Path(fields_h5)
+    png = src.with_name(f"{src.stem}.{field}.png")
+    if not png.is_file() or png.stat().st_mtime < src.stat().st_mtime:
+        render(src, png, field=field)
+    return png
