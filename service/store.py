@@ -374,6 +374,32 @@ class Store:
         )
         return [_job(r) for r in rows]
 
+    def recent(
+        self, *, status: Status | None = None, before_seq: int | None = None, limit: int = 100
+    ) -> list[Job]:
+        """The newest jobs first (the dashboard's list), keyset-paginated by ``seq``."""
+        where, args = ["1"], []
+        if status is not None:
+            where.append("status = ?")
+            args.append(str(status))
+        if before_seq is not None:
+            where.append("seq < ?")
+            args.append(before_seq)
+        rows = self._con().execute(
+            f"SELECT {_JOB_COLUMNS} FROM jobs WHERE {' AND '.join(where)}"
+            " ORDER BY seq DESC LIMIT ?",
+            (*args, limit),
+        )
+        return [_job(r) for r in rows]
+
+    def list_studies(self, limit: int = 100) -> list[Study]:
+        """The newest studies first."""
+        rows = self._con().execute(
+            "SELECT id, name, spec_json, created_at FROM studies ORDER BY seq DESC LIMIT ?",
+            (limit,),
+        )
+        return [Study(r[0], r[1], json.loads(r[2]), r[3]) for r in rows]
+
     def result(self, job: Job) -> tuple[dict[str, Any] | None, str | None]:
         """(result JSON, fields dir name relative to the data dir) of a finished job."""
         con = self._con()

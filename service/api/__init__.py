@@ -11,6 +11,7 @@ from fastapi import FastAPI
 from fastapi.openapi.utils import get_openapi
 from pydantic import TypeAdapter
 
+from service import ui
 from service.api import health, jobs, problems, studies
 from service.api.middleware import BearerAuth, BodyLimit
 from service.settings import Settings
@@ -81,6 +82,7 @@ def create_app(settings: Settings | None = None, store: Store | None = None) -> 
     for router in (jobs.router, studies.router, health.router):
         app.include_router(router, prefix="/v1")
     app.include_router(health.router)  # /healthz at the root too, for probes
+    ui.install(app)  # the dashboard: / and /ui/... (HTML), same store
     app.add_middleware(BodyLimit, limit=settings.limits.max_body_bytes)
     app.add_middleware(BearerAuth, token=settings.token)  # outermost: before the body is read
     app.openapi = _openapi(app)
