@@ -25,8 +25,20 @@ import numpy as np
 
 # corner faces (outward, VTK order) and the mid-edge node of each corner pair
 _HEX_FACES = ((0, 3, 2, 1), (4, 5, 6, 7), (0, 1, 5, 4), (1, 2, 6, 5), (2, 3, 7, 6), (3, 0, 4, 7))
-_HEX_EDGES = ((0, 1), (1, 2), (2, 3), (3, 0), (4, 5), (5, 6), (6, 7), (7, 4),
-              (0, 4), (1, 5), (2, 6), (3, 7))  # fmt: skip  (hex20/27 nodes 8..19)
+_HEX_EDGES = (
+    (0, 1),
+    (1, 2),
+    (2, 3),
+    (3, 0),
+    (4, 5),
+    (5, 6),
+    (6, 7),
+    (7, 4),
+    (0, 4),
+    (1, 5),
+    (2, 6),
+    (3, 7),
+)  # fmt: skip  (hex20/27 nodes 8..19)
 _TET_FACES = ((0, 2, 1), (0, 1, 3), (1, 2, 3), (0, 3, 2))
 _TET_EDGES = ((0, 1), (1, 2), (0, 2), (0, 3), (1, 3), (2, 3))  # tet10 nodes 4..9
 _TOPOLOGY = {
@@ -124,6 +136,7 @@ def render(
     from matplotlib.collections import PolyCollection
     from matplotlib.colors import Normalize
     from matplotlib.figure import Figure
+    from matplotlib.ticker import MaxNLocator
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
     from solver.fem.io import read_results
@@ -152,8 +165,9 @@ def render(
 
     # 3-D: back faces first is matplotlib's job (depth sort); keep thin bodies visible
     ax3.add_collection3d(
-        Poly3DCollection([x[p] for p in polys], facecolors=colours, edgecolors=(0, 0, 0, 0.25),
-                         linewidths=0.3)  # fmt: skip
+        Poly3DCollection(
+            [x[p] for p in polys], facecolors=colours, edgecolors=(0, 0, 0, 0.25), linewidths=0.3
+        )  # fmt: skip
     )
     span = np.maximum(hi - lo, 1e-9)
     pad = 0.02 * span.max()
@@ -165,12 +179,18 @@ def render(
     ax3.set_ylabel("Y (mm)", fontsize="small")
     ax3.set_zlabel("Z (mm)", fontsize="small")
     ax3.tick_params(labelsize="x-small")
+    for axis, extent in ((ax3.yaxis, span[1]), (ax3.zaxis, span[2])):
+        axis.set_major_locator(MaxNLocator(3 if extent > 0.2 * span.max() else 2))
 
     # side view: the X-Z projection, drawn deepest-Y first so the near faces are on top
     order = np.argsort([-x[p, 1].mean() for p in polys])
     side.add_collection(
-        PolyCollection([x[polys[i]][:, [0, 2]] for i in order], facecolors=colours[order],
-                       edgecolors=(0, 0, 0, 0.3), linewidths=0.3)  # fmt: skip
+        PolyCollection(
+            [x[polys[i]][:, [0, 2]] for i in order],
+            facecolors=colours[order],
+            edgecolors=(0, 0, 0, 0.3),
+            linewidths=0.3,
+        )  # fmt: skip
     )
     mx, mz = 0.03 * span[0], 0.08 * max(span[2], 1e-3 * span[0])
     side.set_xlim(lo[0] - mx, hi[0] + mx)

@@ -17,6 +17,7 @@
     var url = el.getAttribute("data-refresh");
     var last = el.innerHTML;
     var stopAfter = false;
+    el.setAttribute("data-refresh-state", "live");
     function tick() {
       if (document.hidden) { return setTimeout(tick, PERIOD_MS); }
       stopAfter = stopAfter || done(el);
@@ -34,7 +35,7 @@
           var finished = el.hasAttribute("data-reload-when-done") &&
             el.querySelector(".badge.succeeded, .badge.failed, .badge.cancelled");
           if (finished) { window.location.reload(); return; }
-          if (stopAfter) return;
+          if (stopAfter) { el.setAttribute("data-refresh-state", "stopped"); return; }
           setTimeout(tick, PERIOD_MS);
         })
         .catch(function () { setTimeout(tick, 3 * PERIOD_MS); });
