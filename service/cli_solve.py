@@ -1,8 +1,10 @@
-"""``frde solve CASE.toml --json OUT.json [--h5 FIELDS.h5] [--quiet]``: one case end to end."""
+"""``frde solve CASE.toml --json OUT.json [--h5 FIELDS.h5] [--png OUT.png] [--quiet]``: one case
+end to end."""
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import sys
@@ -24,6 +26,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("case", type=Path, help="case file (.toml or .json)")
     p.add_argument("--json", type=Path, dest="json_out", help="write the result JSON here")
     p.add_argument("--h5", type=Path, help="write the fields here (HDF5, with an .xdmf sidecar)")
+    p.add_argument(
+        "--png",
+        type=Path,
+        help="draw the deformed shape of the last step here (PNG, coloured by |u|)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress or table on the terminal")
     p.set_defaults(func=run)
 
@@ -73,6 +80,21 @@ def _table(result: dict) -> str:
     return "\n".join(lines)
 
 
+def _picture(fields: Path, png: Path, quiet: bool) -> None:
+    from studies.picture import render
+
+    if not Path(fields).is_file():  # no converged step: nothing to draw
+        print(f"frde solve: no picture: the solve wrote no fields for {png}", file=sys.stderr)
+        return
+    try:
+        render(fields, png)
+    except ValueError as exc:
+        print(f"frde solve: no picture: {exc}", file=sys.stderr)
+        return
+    if not quiet:
+        print(f"picture: {png}", file=sys.stderr)
+
+
 def run(args: argparse.Namespace) -> int:
     from solver.case import load_case
     from solver.run import resolve_case, solve_case
@@ -87,7 +109,14 @@ def run(args: argparse.Namespace) -> int:
             + f" (order {m.order})",
             file=sys.stderr,
         )
-    result = solve_case(case, fields_path=args.h5, progress=_progress_printer(args.quiet))
+    png = getattr(args, "png", None)
+    with contextlib.ExitStack() as stack:
+        fields = args.h5
+        if png is not None and fields is None:  # the picture needs the fields: a temp file
+            fields = Path(stack.enter_context(tempfile.TemporaryDirectory())) / "fields.h5"
+        result = solve_case(case, fields_path=fields, progress=_progress_printer(args.quiet))
+        if png is not None:
+            _picture(fields, png, args.quiet)
     if args.json_out is not None:
         write_json_atomic(args.json_out, result)
     if not args.quiet:

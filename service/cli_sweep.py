@@ -37,6 +37,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         "local processes (--workers is then ignored)",
     )
     p.add_argument("--no-fields", action="store_true", help="do not write the HDF5 fields")
+    p.add_argument(
+        "--png",
+        action="store_true",
+        help="also draw each case's deformed shape to OUT/pictures/<case>.png",
+    )
     p.add_argument("--retry-failed", action="store_true", help="rerun cases that failed")
     p.add_argument("--list", action="store_true", help="list the cases and exit (no solving)")
     p.add_argument("--quiet", action="store_true", help="no progress display")
@@ -117,6 +122,10 @@ def run(args: argparse.Namespace) -> int:
         return 2
     if args.workers is not None and not 1 <= args.workers <= 1024:
         raise ValueError(f"--workers (= {args.workers}) must be in [1, 1024]")
+    if getattr(args, "png", False) and args.no_fields:
+        print("frde sweep: --png draws from the fields; it cannot go with --no-fields",
+              file=sys.stderr)  # fmt: skip
+        return 2
     if args.list:
         for i, c in enumerate(expand(study), start=1):
             print(f"{i:4d}  {c.label}")
@@ -137,6 +146,7 @@ def run(args: argparse.Namespace) -> int:
                 progress=progress,
                 fields=not args.no_fields,
                 retry_failed=args.retry_failed,
+                pictures=getattr(args, "png", False),
             )
     except (SolverUnavailable, DaskUnavailable) as exc:
         print(f"frde sweep: error: {exc}", file=sys.stderr)
@@ -149,6 +159,8 @@ def run(args: argparse.Namespace) -> int:
     print(f"table: {report.table}")
     for p in report.plots:
         print(f"plot:  {p}")
+    if report.pictures:
+        print(f"pictures: {len(report.pictures)} in {report.pictures[0].parent}")
     for o in report.outcomes:
         if o.status not in ("completed", "limit_point"):
             msg = o.error or (o.result or {}).get("message", "")

@@ -17,6 +17,7 @@ pixel box and data limits), so a test can check what the pixels show against the
 from __future__ import annotations
 
 import os
+import re
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -115,6 +116,7 @@ def _savefig_atomic(fig, path: Path) -> None:
     os.close(fd)
     try:
         fig.savefig(tmp, dpi=DPI, format="png")
+        os.chmod(tmp, 0o644)  # mkstemp made it private; a picture is for everyone
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -159,7 +161,7 @@ def render(
 
     fig = Figure(figsize=(WIDTH_PX / DPI, HEIGHT_PX / DPI), dpi=DPI)
     FigureCanvasAgg(fig)
-    ax3 = fig.add_axes((0.02, 0.40, 0.80, 0.56), projection="3d")
+    ax3 = fig.add_axes((0.0, 0.36, 0.84, 0.60), projection="3d")
     side = fig.add_axes((0.09, 0.08, 0.72, 0.26))
     cax = fig.add_axes((0.86, 0.12, 0.025, 0.76))
 
@@ -173,7 +175,7 @@ def render(
     pad = 0.02 * span.max()
     for setlim, a, b in zip((ax3.set_xlim, ax3.set_ylim, ax3.set_zlim), lo, hi, strict=True):
         setlim(a - pad, b + pad)
-    ax3.set_box_aspect(np.maximum(span, 0.12 * span.max()))
+    ax3.set_box_aspect(np.maximum(span, 0.12 * span.max()), zoom=1.2)
     ax3.view_init(elev=22, azim=-60)
     ax3.set_xlabel("X (mm)", fontsize="small")
     ax3.set_ylabel("Y (mm)", fontsize="small")
@@ -224,6 +226,13 @@ def render(
         side_zlim_mm=tuple(map(float, side.get_ylim())),
         field=label,
     )
+
+
+def slug(label: str) -> str:
+    """A file name for a case label ("fiber_angle_deg=45, tip=free" ->
+    "fiber_angle_deg-45_tip-free")."""
+    out = re.sub(r"[^A-Za-z0-9._-]+", "_", label.replace("=", "-")).strip("._")
+    return out or "case"
 
 
 def cached(fields_h5: str | os.PathLike, field: str = "displacement") -> Path:

@@ -75,6 +75,7 @@ class SweepReport:
     plots: list[Path]
     solved: int  # cases run this time
     skipped: int  # cases found in the store
+    pictures: list[Path] = field(default_factory=list)  # deformed shapes (pictures=True)
 
     @property
     def counts(self) -> dict[str, int]:
@@ -279,6 +280,29 @@ def plan(study: Study, out_dir: str | Path) -> list[CaseOutcome]:
     return outcomes
 
 
+def write_pictures(outcomes: list[CaseOutcome], store: ResultStore) -> list[Path]:
+    """``<out>/pictures/<label>.png`` for every case with fields, redrawn only when its fields
+    file is newer than the picture (a resumed sweep draws only what is new)."""
+    from studies.picture import render, slug
+
+    out = store.root / "pictures"
+    written: list[Path] = []
+    for o in outcomes:
+        h5 = store.fields_path(o.hash)
+        if not h5.is_file():
+            continue
+        png = out / f"{slug(o.label)}.png"
+        if png in written:  # two labels with the same file name: tell them apart by hash
+            png = out / f"{slug(o.label)}-{o.hash[:8]}.png"
+        if not png.is_file() or png.stat().st_mtime < h5.stat().st_mtime:
+            try:
+                render(h5, png, title=f"{o.label}: deformed shape at the last step")
+            except ValueError:  # no converged step to draw
+                continue
+        written.append(png)
+    return written
+
+
 def run_study(
     study: Study,
     out_dir: str | Path,
@@ -288,10 +312,13 @@ def run_study(
     progress: Callable[[Progress], None] | None = None,
     fields: bool = True,
     retry_failed: bool = False,
+    pictures: bool = False,
 ) -> SweepReport:
     """Run every case of ``study`` that ``out_dir`` does not hold yet, then write
     ``table.csv``, ``study.json`` and the plots there. ``executor`` replaces the local
-    process pool (it is not shut down here); cases with the same hash are solved once."""
+    process pool (it is not shut down here); cases with the same hash are solved once.
+    ``pictures``: also draw each case's deformed shape to ``pictures/<label>.png`` (from its
+    fields, so it needs ``fields``)."""
     report = progress or (lambda event: None)
     store = ResultStore(out_dir)
     store.clean_stale()
@@ -317,6 +344,9 @@ def run_study(
     table = write_table(outcomes, store.root / "table.csv", param_paths(study))
     plots = write_plots(outcomes, store.root, study.name)
     solved = sum(len(v) for v in todo.values())
-    sweep = SweepReport(outcomes, table, plots, solved=solved, skipped=len(outcomes) - solved)
+    drawn = write_pictures(outcomes, store) if pictures else []
+    sweep = SweepReport(
+        outcomes, table, plots, solved=solved, skipped=len(outcomes) - solved, pictures=drawn
+    )
     report(Progress("finish", runner.done, runner.total, seconds=runner.elapsed))
     return sweep

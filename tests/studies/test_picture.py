@@ -124,3 +124,40 @@ def test_picture_of_a_solve_shows_its_tip_deflection(tmp_path):
     assert cached(tmp_path / "f.h5").stat().st_mtime_ns == mtime
     with pytest.raises(ValueError, match="not a scalar element field"):
         render(tmp_path / "f.h5", tmp_path / "x.png", field="cauchy_MPa")
+
+
+def test_frde_solve_png_without_h5_and_sweep_pictures(tmp_path, capsys):
+    """``frde solve --png`` alone (fields go to a temp file) and the sweep's picture per case."""
+    from service.cli import main
+    from studies.store import ResultStore
+    from studies.sweep import write_pictures
+
+    case = tmp_path / "c.toml"
+    case.write_text(
+        'problem = "bilayer"\n[loading]\nvoltage_V = 1000.0\nincrements = 1\n'
+        "[mesh]\nelements_length = 8\nelements_width = 2\nelements_per_layer = 2\n"
+    )
+    png = tmp_path / "out" / "c.png"
+    assert main(["solve", str(case), "--png", str(png), "--quiet"]) == 0
+    img = imread(png)
+    assert img.shape[:2] == (720, 960) and img[..., :3].std() > 0.05
+    assert sorted(p.name for p in png.parent.iterdir()) == ["c.png"]  # no fields left behind
+
+    # the sweep: one picture per case that has fields, named by its label
+    store = ResultStore(tmp_path / "study")
+    mesh = box_mesh("hexahedron20", n=(4, 1, 1), size=(10.0, 2.0, 0.5))
+    u = np.zeros((1, mesh.n_nodes, 3))
+    u[0, :, 2] = -0.01 * mesh.points[:, 0] ** 2
+    write_results(store.fields_path("abc"), mesh, displacement_mm=u)
+
+    class Case:  # the two fields of a CaseOutcome that write_pictures reads
+        def __init__(self, label, hash):
+            self.label, self.hash = label, hash
+
+    drawn = write_pictures([Case("fiber_angle_deg=45, tip=free", "abc"), Case("x", "none")], store)
+    assert [p.name for p in drawn] == ["fiber_angle_deg-45_tip-free.png"]
+    first = drawn[0].stat().st_mtime_ns
+    assert write_pictures([Case("fiber_angle_deg=45, tip=free", "abc")], store) == drawn
+    assert drawn[0].stat().st_mtime_ns == first  # a resumed sweep does not redraw
+    assert main(["sweep", "quickstart.toml", "--png", "--no-fields"]) == 2
+    assert "--no-fields" in capsys.readouterr().err
