@@ -50,6 +50,7 @@ _TOPOLOGY = {
     "tetra10": (_TET_FACES, _TET_EDGES),
 }
 WIDTH_PX, HEIGHT_PX, DPI = 960, 720, 120
+SIDE = (0.09, 0.08, 0.72, 0.26)  # the side view's box, figure fractions (left, bottom, w, h)
 
 
 @dataclass(frozen=True)
@@ -161,8 +162,8 @@ def render(
 
     fig = Figure(figsize=(WIDTH_PX / DPI, HEIGHT_PX / DPI), dpi=DPI)
     FigureCanvasAgg(fig)
-    ax3 = fig.add_axes((0.0, 0.36, 0.84, 0.60), projection="3d")
-    side = fig.add_axes((0.09, 0.08, 0.72, 0.26))
+    ax3 = fig.add_axes((0.0, 0.40, 0.84, 0.57), projection="3d")
+    side = fig.add_axes(SIDE)
     cax = fig.add_axes((0.86, 0.12, 0.025, 0.76))
 
     # 3-D: back faces first is matplotlib's job (depth sort); keep thin bodies visible
@@ -197,7 +198,11 @@ def render(
     mx, mz = 0.03 * span[0], 0.08 * max(span[2], 1e-3 * span[0])
     side.set_xlim(lo[0] - mx, hi[0] + mx)
     side.set_ylim(lo[2] - mz, hi[2] + mz)
-    if span[2] >= 0.1 * span[0]:
+    # true proportions unless that would squeeze the view to under half its width (a strip
+    # curled far down) or flatten it to a line (a flat strip)
+    box_w, box_h = SIDE[2] * WIDTH_PX, SIDE[3] * HEIGHT_PX
+    xr, zr = hi[0] - lo[0] + 2 * mx, hi[2] - lo[2] + 2 * mz
+    if span[2] >= 0.1 * span[0] and box_h * xr / zr >= 0.5 * box_w:
         side.set_aspect("equal", adjustable="box")
     side.set_xlabel("X (mm)", fontsize="small")
     side.set_ylabel("Z (mm)", fontsize="small")
