@@ -280,3 +280,9 @@ def test_jobs_page_lists_the_newest_first_and_pages(client, monkeypatch):
     assert rest == ids[1::-1]
     live = client.get("/ui/jobs/live?status=queued").text
     assert live.strip().startswith("<tr") and len(re.findall("<tr ", live)) == 5
+
+
+def test_user_text_is_escaped(client):
+    r = client.post("/ui/new", data={"text": '"<script>alert(1)</script>" = 1\n'})
+    assert r.status_code == 422
+    assert "<script>alert(1)</script>" not in r.text and "&lt;script&gt;" in r.text
