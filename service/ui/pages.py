@@ -334,6 +334,13 @@ def studies_page(request: Request):
     return page(request, "studies.html", section="studies", rows=rows)
 
 
+@router.get("/ui/studies/live")
+def studies_live(request: Request):
+    store = _store(request)
+    rows = [_study_summary(store, s) for s in store.list_studies(limit=200)]
+    return page(request, "_studies_rows.html", rows=rows)
+
+
 def _outcomes(store: Store, study: Study, jobs: list[Job]):
     from solver.case import parse_case
     from studies.store import CaseOutcome

@@ -169,6 +169,8 @@ def test_form_submits_a_case_a_json_study_and_an_upload(client):
     assert client.get(f"/v1/studies/{sid}").json()["jobs"] == 2
     page = client.get(f"/ui/studies/{sid}").text
     assert "fiber_angle_deg=0" in page and "fiber_angle_deg=90" in page and "table.csv" in page
+    listed = client.get("/ui/studies/live").text
+    assert f'href="/ui/studies/{sid}"' in listed and "0/2" in listed
 
     up = io.BytesIO(json.dumps({**CASE, "loading": {"voltage_V": 500, "increments": 1}}).encode())
     r = client.post(

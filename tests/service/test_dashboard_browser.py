@@ -22,8 +22,8 @@ from tests.service.test_e2e import ROOT, Server, free_port
 
 pytestmark = pytest.mark.timeout(240)
 
-CHROMIUM = "/usr/bin/chromium"
-CHROMEDRIVER = "/usr/bin/chromedriver"
+CHROMIUM = os.environ.get("FRDE_CHROMIUM", "/usr/bin/chromium")
+CHROMEDRIVER = os.environ.get("FRDE_CHROMEDRIVER", "/usr/bin/chromedriver")
 TOKEN = "browser-test-token"
 MESH = "[base.mesh]\nelements_length = 8\nelements_width = 2\nelements_per_layer = 2\n"
 STUDY = f"""name = "browser-sweep"
@@ -248,7 +248,14 @@ def test_submit_study_watch_progress_open_plot_and_job_picture(logged_in, server
     assert d.execute_script("return document.images[0].naturalWidth") > 300
     d.save_screenshot(str(shots / "study-plot.png"))
 
+    # the list of studies has it, finished
+    d.get(server.url + "/ui/studies")
+    row = d.find_element(By.XPATH, "//tr[td/a[normalize-space()='browser-sweep']]")
+    assert "finished" in row.text and "2/2" in row.text
+    d.save_screenshot(str(shots / "studies.png"))
+
     # one of its jobs: the steps table and the deformed-shape picture
+    d.back()
     d.back()
     wait(d, lambda d: d.find_elements(By.CSS_SELECTOR, "#study-results ul.files a"), 30)
     d.find_elements(By.CSS_SELECTOR, "#study-results ul.files a")[0].click()
