@@ -130,8 +130,7 @@ def idle(tmp_path_factory):
     client.close()
 
 
-@pytest.fixture(scope="module")
-def browser():
+def chromium(javascript: bool = True):
     opts = webdriver.ChromeOptions()
     opts.binary_location = CHROMIUM
     profile = tempfile.mkdtemp(prefix="frde-chromium-")
@@ -141,8 +140,18 @@ def browser():
         "--disable-dev-shm-usage", f"--user-data-dir={profile}", "--window-size=1280,1000",
     ):  # fmt: skip
         opts.add_argument(arg)
+    if not javascript:
+        opts.add_experimental_option(
+            "prefs", {"profile.managed_default_content_settings.javascript": 2}
+        )
     driver = webdriver.Chrome(service=Service(CHROMEDRIVER), options=opts)
     driver.set_page_load_timeout(60)
+    return driver, profile
+
+
+@pytest.fixture(scope="module")
+def browser():
+    driver, profile = chromium()
     yield driver
     driver.quit()
     shutil.rmtree(profile, ignore_errors=True)
@@ -333,7 +342,7 @@ def test_live_progress_bar_moves_on_the_jobs_page(logged_in, server, shots):
     d = logged_in
     slow = {
         "problem": "bilayer",
-        "loading": {"voltage_V": 2000.0, "increments": 20},  # about 5 s
+        "loading": {"voltage_V": 2000.0, "increments": 30},  # about 7 s
         "mesh": {"elements_length": 24, "elements_width": 4, "elements_per_layer": 2},
     }
     job = server.client.post("/v1/jobs", json=slow).json()
@@ -348,13 +357,15 @@ def test_live_progress_bar_moves_on_the_jobs_page(logged_in, server, shots):
 
     wait(d, done, 120, "the job to succeed")
     assert d.execute_script("return window.__sameDocument === true")
+    assert d.find_element(By.ID, "jobs-rows").get_attribute("data-refresh-state") == "live"
     assert values[-1] == 100
     assert any(0 < v < 100 for v in values), values  # seen part way
     d.save_screenshot(str(shots / "jobs.png"))
 
 
-def test_pages_readable_without_javascript(server):
-    """The server-rendered HTML already holds what a reader needs (no script run here)."""
+def test_pages_readable_without_javascript(server, shots):
+    """The server-rendered HTML already holds what a reader needs: fetched with plain HTTP, and
+    shown by a Chromium with JavaScript switched off."""
     c = httpx.Client(base_url=server.url, cookies={"frde_token": TOKEN}, timeout=30)
     jobs = server.client.get("/v1/jobs").json()["items"]
     done = next(j for j in jobs if j["status"] == "succeeded" and j["study_id"])
@@ -367,3 +378,26 @@ def test_pages_readable_without_javascript(server):
     study = c.get(f"/ui/studies/{done['study_id']}").text
     assert "finished" in study and "table.csv" in study and ".png" in study and tip in study
     assert "<textarea" in c.get("/ui/new").text
+
+    d, profile = chromium(javascript=False)
+    try:
+        d.get(server.url + "/ui/login")
+        d.find_element(By.ID, "token").send_keys(TOKEN)
+        d.find_element(By.CSS_SELECTOR, "form.submit-form button").click()
+        wait(d, lambda d: d.find_element(By.TAG_NAME, "h1").text == "Jobs", 20, "the jobs page")
+        # the page's script did not run (it marks what it refreshes)
+        assert d.find_element(By.ID, "jobs-rows").get_attribute("data-refresh-state") is None
+        assert d.find_element(By.ID, f"job-{done['id']}").get_attribute("data-status") == (
+            "succeeded"
+        )
+        d.get(server.url + f"/ui/jobs/{done['id']}")
+        assert tip in d.find_element(By.CSS_SELECTOR, "table.steps").text
+        pic = d.find_element(By.ID, "picture")
+        wait(d, lambda d: pic.get_property("naturalWidth") == 960, 60, "the picture")
+        d.get(server.url + f"/ui/studies/{done['study_id']}")
+        assert d.find_element(By.ID, "study-status").text == "finished"
+        assert tip in d.find_element(By.CSS_SELECTOR, "#study-results table").text
+        d.save_screenshot(str(shots / "study-without-javascript.png"))
+    finally:
+        d.quit()
+        shutil.rmtree(profile, ignore_errors=True)
