@@ -7,6 +7,7 @@ submits through the API's own functions, so validation, limits and deduplication
 from __future__ import annotations
 
 import json
+import logging
 import shutil
 import threading
 from pathlib import Path
@@ -24,6 +25,7 @@ from service.ui import forms
 from service.ui.render import error_page, page
 
 router = APIRouter(include_in_schema=False)
+log = logging.getLogger("frde.ui")
 PAGE_JOBS = 200  # jobs per page of the list
 PICTURE_FIELDS = ("displacement", "J")
 
@@ -384,7 +386,11 @@ def _study_results(request: Request, study: Study) -> dict[str, Any]:
         if not out.is_dir():
             tmp = base / f".{done}.tmp"
             shutil.rmtree(tmp, ignore_errors=True)
-            write_plots(outcomes, tmp, study.name)
+            tmp.mkdir(parents=True)
+            try:
+                write_plots(outcomes, tmp, study.name)
+            except Exception:  # noqa: BLE001 - a plot that cannot be drawn must not hide the table
+                log.exception("drawing the plots of study %s failed", study.id)
             shutil.rmtree(out, ignore_errors=True)
             tmp.rename(out)
             for old in base.iterdir():  # keep only the newest drawing
@@ -399,6 +405,8 @@ def _study_results(request: Request, study: Study) -> dict[str, Any]:
             "version": done,
             "jobs": [(m, j) for m, j in zip(study.spec.get("cases", []), jobs, strict=False)],
         }
+        if len(_results_cache) >= 64:  # bounded: the studies looked at lately
+            _results_cache.pop(next(iter(_results_cache)))
         _results_cache[key] = ctx
         for k in [k for k in _results_cache if k[0] == study.id and k != key]:
             del _results_cache[k]

@@ -288,3 +288,17 @@ def test_user_text_is_escaped(client):
     r = client.post("/ui/new", data={"text": '"<script>alert(1)</script>" = 1\n'})
     assert r.status_code == 422
     assert "<script>alert(1)</script>" not in r.text and "&lt;script&gt;" in r.text
+
+
+def test_a_plot_that_fails_does_not_hide_the_study(client, monkeypatch):
+    import studies.plots
+
+    def broken(*a, **k):
+        raise RuntimeError("no plot today")
+
+    monkeypatch.setattr(studies.plots, "write_plots", broken)
+    study = {"name": "s", "base": CASE, "sweep": {"active.fiber_angle_deg": [0, 90]}}
+    sid = client.post("/v1/studies", json=study).json()["id"]
+    page = client.get(f"/ui/studies/{sid}")
+    assert page.status_code == 200 and "No plot yet" in page.text
+    assert "fiber_angle_deg=90" in page.text  # the table is there
