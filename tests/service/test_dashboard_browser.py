@@ -78,6 +78,7 @@ from selenium import webdriver  # noqa: E402
 from selenium.common.exceptions import (  # noqa: E402
     NoSuchElementException,
     StaleElementReferenceException,
+    WebDriverException,
 )
 from selenium.webdriver.chrome.service import Service  # noqa: E402
 from selenium.webdriver.common.by import By  # noqa: E402
@@ -130,10 +131,9 @@ def idle(tmp_path_factory):
     client.close()
 
 
-def chromium(javascript: bool = True):
+def _options(profile: str, javascript: bool):
     opts = webdriver.ChromeOptions()
     opts.binary_location = CHROMIUM
-    profile = tempfile.mkdtemp(prefix="frde-chromium-")
     for arg in (
         "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
         "--disable-background-networking", "--disable-component-update", "--disable-sync",
@@ -144,7 +144,22 @@ def chromium(javascript: bool = True):
         opts.add_experimental_option(
             "prefs", {"profile.managed_default_content_settings.javascript": 2}
         )
-    driver = webdriver.Chrome(service=Service(CHROMEDRIVER), options=opts)
+    return opts
+
+
+def chromium(javascript: bool = True):
+    """A headless Chromium with a fresh profile; (driver, profile dir to remove after)."""
+    for attempt in range(3):  # a start under heavy load can time out: try again, cleanly
+        profile = tempfile.mkdtemp(prefix="frde-chromium-")
+        try:
+            opts = _options(profile, javascript)
+            driver = webdriver.Chrome(service=Service(CHROMEDRIVER), options=opts)
+            break
+        except WebDriverException:
+            shutil.rmtree(profile, ignore_errors=True)
+            if attempt == 2:
+                raise
+            time.sleep(1.0)
     driver.set_page_load_timeout(60)
     return driver, profile
 
