@@ -96,11 +96,22 @@ def _picture(fields: Path, png: Path, quiet: bool) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from service.paths import writable_file
     from solver.case import load_case
     from solver.run import resolve_case, solve_case
 
     case = resolve_case(load_case(args.case))
-    if not args.quiet:
+    # every output is checked (and its folder made) before the solve, never after it
+    if args.json_out is not None:
+        args.json_out = writable_file(args.json_out, "--json")
+    if args.h5 is not None:
+        args.h5 = writable_file(args.h5, "--h5")
+    png = getattr(args, "png", None)
+    if png is not None:
+        png = writable_file(png, "--png")
+    if not args.quiet and case.problem == "mesh":
+        print(f"frde solve {args.case}: mesh {case.geometry.mesh_file}", file=sys.stderr)
+    elif not args.quiet:
         m = case.mesh
         print(
             f"frde solve {args.case}: {case.problem}, mesh {m.elements_length} x "
@@ -109,7 +120,6 @@ def run(args: argparse.Namespace) -> int:
             + f" (order {m.order})",
             file=sys.stderr,
         )
-    png = getattr(args, "png", None)
     with contextlib.ExitStack() as stack:
         fields = args.h5
         if png is not None and fields is None:  # the picture needs the fields: a temp file

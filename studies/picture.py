@@ -42,12 +42,17 @@ _HEX_EDGES = (
 )  # fmt: skip  (hex20/27 nodes 8..19)
 _TET_FACES = ((0, 2, 1), (0, 1, 3), (1, 2, 3), (0, 3, 2))
 _TET_EDGES = ((0, 1), (1, 2), (0, 2), (0, 3), (1, 3), (2, 3))  # tet10 nodes 4..9
+_WEDGE_FACES = ((0, 2, 1), (3, 4, 5), (0, 1, 4, 3), (1, 2, 5, 4), (2, 0, 3, 5))
+_WEDGE_EDGES = ((0, 1), (1, 2), (2, 0), (3, 4), (4, 5), (5, 3), (0, 3), (1, 4), (2, 5))
+# cell type -> (corner count, faces, mid-edge nodes or None)
 _TOPOLOGY = {
-    "hexahedron": (_HEX_FACES, None),
-    "hexahedron20": (_HEX_FACES, _HEX_EDGES),
-    "hexahedron27": (_HEX_FACES, _HEX_EDGES),
-    "tetra": (_TET_FACES, None),
-    "tetra10": (_TET_FACES, _TET_EDGES),
+    "hexahedron": (8, _HEX_FACES, None),
+    "hexahedron20": (8, _HEX_FACES, _HEX_EDGES),
+    "hexahedron27": (8, _HEX_FACES, _HEX_EDGES),
+    "tetra": (4, _TET_FACES, None),
+    "tetra10": (4, _TET_FACES, _TET_EDGES),
+    "wedge": (6, _WEDGE_FACES, None),
+    "wedge15": (6, _WEDGE_FACES, _WEDGE_EDGES),
 }
 WIDTH_PX, HEIGHT_PX, DPI = 960, 720, 120
 SIDE = (0.09, 0.08, 0.72, 0.26)  # the side view's box, figure fractions (left, bottom, w, h)
@@ -73,8 +78,7 @@ def boundary_faces(cells: np.ndarray, cell_type: str) -> tuple[np.ndarray, list[
     node indices of each face polygon in order, mid-side nodes included where there are)."""
     if cell_type not in _TOPOLOGY:
         raise ValueError(f"cannot draw cell type {cell_type!r}; supported: {', '.join(_TOPOLOGY)}")
-    faces, edges = _TOPOLOGY[cell_type]
-    ncorner = 8 if faces is _HEX_FACES else 4
+    ncorner, faces, edges = _TOPOLOGY[cell_type]
     mid = {frozenset(e): ncorner + i for i, e in enumerate(edges)} if edges else None
     seen: dict[tuple[int, ...], list[tuple[int, int]]] = {}
     for f, face in enumerate(faces):

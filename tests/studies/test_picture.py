@@ -33,6 +33,20 @@ def test_boundary_faces_cover_the_box_surface(cell_type):
         assert set(p) <= set(mesh.cells[e])
 
 
+def test_boundary_faces_of_wedges_cover_the_box_surface():
+    """Each hexahedron split into two wedges along a face diagonal (VTK wedge order)."""
+    size = (3.0, 2.0, 0.5)
+    hexes = box_mesh("hexahedron", n=(3, 2, 2), size=size)
+    c = hexes.cells
+    wedges = np.concatenate([c[:, [0, 1, 2, 4, 5, 6]], c[:, [0, 2, 3, 4, 6, 7]]])
+    _, polys = boundary_faces(wedges, "wedge")
+    a, b, h = size
+    area = sum(_polygon_area(hexes.points[p]) for p in polys)
+    assert area == pytest.approx(2 * (a * b + b * h + a * h), rel=1e-12)
+    # the Z faces are split in two triangles, the side faces stay whole quadrilaterals
+    assert sorted({len(p) for p in polys}) == [3, 4]
+
+
 def drawn_side_extent(pic) -> tuple[float, float, float, float]:
     """(x_min, x_max, z_min, z_max) in mm of the non-white pixels of the side view."""
     img = imread(pic.path)[..., :3]
