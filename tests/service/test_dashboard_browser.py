@@ -216,7 +216,7 @@ def login(driver, base: str, shots: Path) -> None:
     assert "not this server's token" in alert.text
     driver.find_element(By.ID, "token").send_keys(TOKEN)
     driver.find_element(By.CSS_SELECTOR, "form.submit-form button").click()
-    WebDriverWait(driver, 20).until(lambda d: d.find_element(By.TAG_NAME, "h1").text == "Jobs")
+    wait(driver, lambda d: d.find_element(By.TAG_NAME, "h1").text == "Jobs", 20, "the jobs page")
     driver.save_screenshot(str(shots / "jobs-empty.png"))
 
 
@@ -274,8 +274,10 @@ def test_submit_study_watch_progress_open_plot_and_job_picture(logged_in, server
 
     # the list of studies has it, finished
     d.get(server.url + "/ui/studies")
-    row = d.find_element(By.XPATH, "//tr[td/a[normalize-space()='browser-sweep']]")
-    assert "finished" in row.text and "2/2" in row.text
+    text = wait(  # the rows refresh each second: read them in one go
+        d, lambda d: d.find_element(By.XPATH, "//tr[td/a[normalize-space()='browser-sweep']]").text
+    )
+    assert "finished" in text and "2/2" in text
     d.save_screenshot(str(shots / "studies.png"))
 
     # one of its jobs: the steps table and the deformed-shape picture
@@ -322,16 +324,30 @@ def test_validation_error_is_shown_next_to_its_field(logged_in, server, shots):
     assert len(server.client.get("/v1/jobs").json()["items"]) == before  # nothing queued
 
 
+def click(driver, row_id: str, button: str) -> None:
+    """Click a row's button; the rows are replaced each second, so find and click in one go
+    (again if the row was replaced in between)."""
+
+    def go(d):
+        d.find_element(By.ID, row_id).find_element(
+            By.XPATH, f".//button[normalize-space()='{button}']"
+        ).click()
+        return True
+
+    wait(driver, go, 30, f"clicking {button}")
+
+
 def test_cancel_a_queued_job_then_retry_it(browser, idle, shots):
     d = browser
     job = idle.post("/v1/jobs", json=CASE).json()
     assert job["status"] == "queued"  # no worker here: it stays queued
     d.get(str(idle.base_url) + "/")
-    row = d.find_element(By.ID, f"job-{job['id']}")
-    assert row.get_attribute("data-status") == "queued"
+    status = wait(d, lambda d: d.find_element(By.ID, f"job-{job['id']}").get_attribute(
+        "data-status"))  # fmt: skip
+    assert status == "queued"
     assert unlabelled(d) == []
     d.save_screenshot(str(shots / "jobs-queued.png"))
-    row.find_element(By.XPATH, ".//button[normalize-space()='Cancel']").click()
+    click(d, f"job-{job['id']}", "Cancel")
     wait(
         d,
         lambda d: (
@@ -341,9 +357,7 @@ def test_cancel_a_queued_job_then_retry_it(browser, idle, shots):
     )
     assert idle.get(f"/v1/jobs/{job['id']}").json()["status"] == "cancelled"
     d.save_screenshot(str(shots / "jobs-cancelled.png"))
-    d.find_element(By.ID, f"job-{job['id']}").find_element(
-        By.XPATH, ".//button[normalize-space()='Retry']"
-    ).click()
+    click(d, f"job-{job['id']}", "Retry")
     wait(d, lambda d: "retry_of=" in d.current_url, 30)
     assert "is a retry of job" in d.find_element(By.CSS_SELECTOR, "p.note").text
     new_id = d.current_url.split("/ui/jobs/")[1].split("?")[0]
