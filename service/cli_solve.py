@@ -1,5 +1,6 @@
-"""``frde solve CASE.toml --json OUT.json [--h5 FIELDS.h5] [--png OUT.png] [--quiet]``: one case
-end to end."""
+"""``frde solve CASE.toml --json OUT.json [--h5 FIELDS.h5] [--png OUT.png] [--quiet]
+[--check-mesh]``: one case end to end (``--check-mesh``: and again on a refined mesh, with each
+output's change)."""
 
 from __future__ import annotations
 
@@ -32,6 +33,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="draw the deformed shape of the last step here (PNG, coloured by |u|)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress or table on the terminal")
+    p.add_argument(
+        "--check-mesh",
+        action="store_true",
+        help="solve again on a uniformly refined mesh (twice as fine in every direction) and "
+        "report each output's relative change; a warning above 1 %%",
+    )
     p.set_defaults(func=run)
 
 
@@ -77,6 +84,9 @@ def _table(result: dict) -> str:
     lines = ["  ".join(f"{k:>18}" for k in keys)]
     for s in steps:
         lines.append("  ".join(f"{s.get(k, float('nan')):>18.6g}" for k in keys))
+    for lp in result.get("limit_points", []):
+        vals = ", ".join(f"{k} {v:.6g}" for k, v in lp.items() if isinstance(v, int | float))
+        lines.append(f"limit point ({lp.get('kind', '')}): {vals}")
     return "\n".join(lines)
 
 
@@ -95,6 +105,28 @@ def _picture(fields: Path, png: Path, quiet: bool) -> None:
         print(f"picture: {png}", file=sys.stderr)
 
 
+def _check_mesh(case, result: dict, quiet: bool) -> dict:
+    """Solve the refined case and print each output's change (the check's table)."""
+    from solver.mesh_check import compare, refined_case
+    from solver.run import solve_case
+
+    fine_case = refined_case(case)
+    if not quiet:
+        print("frde solve --check-mesh: solving again on the refined mesh", file=sys.stderr)
+    fine = solve_case(fine_case, progress=_progress_printer(quiet))
+    check = compare(result, fine)
+    check["dofs"] = {"mesh": result["provenance"]["dofs"], "refined": fine["provenance"]["dofs"]}
+    check["refined_status"] = fine["status"]
+    print(f"mesh check: {check['dofs']['mesh']} -> {check['dofs']['refined']} DOFs, "
+          f"{check['steps_compared']} steps compared", file=sys.stderr)  # fmt: skip
+    for k, v in check["outputs"].items():
+        print(f"  {k:>22}: {v['coarse']:.6g} -> {v['fine']:.6g}  "
+              f"({100 * v['relative_change']:.3g} %)", file=sys.stderr)  # fmt: skip
+    for w in check["warnings"]:
+        print(f"warning: {w}", file=sys.stderr)
+    return check
+
+
 def run(args: argparse.Namespace) -> int:
     from service.paths import writable_file
     from solver.case import load_case
@@ -110,7 +142,8 @@ def run(args: argparse.Namespace) -> int:
     if png is not None:
         png = writable_file(png, "--png")
     if not args.quiet and case.problem == "mesh":
-        print(f"frde solve {args.case}: mesh {case.geometry.mesh_file}", file=sys.stderr)
+        g = case.geometry
+        print(f"frde solve {args.case}: mesh {g.mesh_file or g.geo_file}", file=sys.stderr)
     elif not args.quiet:
         m = case.mesh
         print(
@@ -127,6 +160,8 @@ def run(args: argparse.Namespace) -> int:
         result = solve_case(case, fields_path=fields, progress=_progress_printer(args.quiet))
         if png is not None:
             _picture(fields, png, args.quiet)
+    if args.check_mesh:
+        result["mesh_check"] = _check_mesh(case, result, args.quiet)
     if args.json_out is not None:
         write_json_atomic(args.json_out, result)
     if not args.quiet:

@@ -140,6 +140,14 @@ class SolverSpec(_Spec):
     max_iterations: int = Field(25, ge=2, le=200)
     min_increment_fraction: float = Field(1e-4, gt=0.0, le=0.5)
     max_substeps: int = Field(2000, ge=1, le=100000)
+    continuation: Literal["adaptive", "arc_length"] = Field(
+        "adaptive",
+        description="load-driven stages: 'adaptive' load stepping (stops at a limit point) or "
+        "'arc_length' (the load factor an unknown: traced past limit points)",
+    )
+    max_steps: int = Field(
+        200, ge=1, le=100000, description="arc length: steps per stage before the path stops"
+    )
 
 
 class BilayerGeometry(_Spec):
@@ -245,19 +253,40 @@ NAME_PATTERN = r"^[A-Za-z_][A-Za-z0-9_]*$"
 
 
 class MeshGeometry(_Spec):
-    """Where the mesh comes from: a mesh file (relative paths are relative to the case file)."""
+    """Where the mesh comes from: a mesh file, or a gmsh .geo meshed at run time (relative
+    paths are relative to the case or study file)."""
 
     mesh_file: str | None = Field(
         None, description="gmsh .msh (2.2/4.1) or any meshio volume mesh with named groups"
     )
+    geo_file: str | None = Field(
+        None, description="a gmsh .geo, meshed by frde (second order) and cached by content"
+    )
+    parameters: dict[str, float] = Field(
+        {}, description="numbers the .geo reads (DefineNumber), as gmsh -setnumber sets them"
+    )
+    mesh_size_factor: float = Field(
+        1.0, gt=0.0, le=10.0, description=".geo: gmsh's Mesh.MeshSizeFactor (0.5 = finer)"
+    )
+    mesh_id: str | None = Field(
+        None,
+        pattern=r"^[0-9a-f]{64}$",
+        description="over HTTP: a mesh or .geo uploaded with POST /v1/meshes (its id)",
+    )
     mesh_sha256: str | None = Field(
-        None, description="filled in by frde: the content hash of the mesh file (case hashes)"
+        None, description="filled in by frde: the content hash of the mesh (or .geo) file"
     )
 
     @model_validator(mode="after")
     def _one_source(self) -> MeshGeometry:
-        if not self.mesh_file:
-            raise ValueError("geometry.mesh_file is required for problem 'mesh'")
+        if self.mesh_file and self.geo_file:
+            raise ValueError("give one of geometry.mesh_file, geometry.geo_file, not both")
+        if not (self.mesh_file or self.geo_file or self.mesh_id):
+            raise ValueError(
+                "give geometry.mesh_file or geometry.geo_file (over HTTP: geometry.mesh_id)"
+            )
+        if self.parameters and self.mesh_file:
+            raise ValueError("geometry.parameters are for a geometry.geo_file, not a mesh_file")
         return self
 
 
@@ -350,6 +379,9 @@ class MeshOptions(_Spec):
         description="hexahedra: 'reduced' 2x2x2, 'full' 3x3x3 (default); wedge15: 3 x 2 or "
         "3 x 3 (default) points; tetrahedra always take their one rule",
     )
+    refine: int = Field(
+        0, ge=0, le=3, description="uniform refinements of the mesh (each splits a cell in 8)"
+    )
 
 
 class MeshCase(_Spec):
@@ -374,13 +406,47 @@ class MeshCase(_Spec):
         return self
 
 
+
+class FilmGeometry(_Spec):
+    thickness_mm: float = Field(0.5, gt=0.0, le=1000.0)
+
+
+class FilmPrestretch(_Spec):
+    biaxial: float = Field(
+        1.0, ge=1.0, le=10.0, description="equal-biaxial pre-stretch, then held by a dead load"
+    )
+
+
+class FilmLoading(_Spec):
+    voltage_V: float = Field(10000.0, ge=0.0, le=1e7)
+    increments: int = Field(10, ge=1, le=1000)
+
+
+class FilmCase(_SingleLayerCase):
+    """An equal-biaxial film between compliant electrodes: free, or pre-stretched and held by
+    the equal-biaxial dead load of its pre-stretch; a homogeneous patch (pull-in maps)."""
+
+    problem: Literal["film"] = "film"
+    geometry: FilmGeometry = FilmGeometry()
+    material: VHBMaterialSpec = VHBMaterialSpec()
+    prestretch: FilmPrestretch = FilmPrestretch()
+    loading: FilmLoading = FilmLoading()
+    mesh: MeshSpec | None = None
+    solver: SolverSpec = SolverSpec()
+
+
 Case = Annotated[
-    BilayerCase | PureShearCase | TensileCase | MeshCase, Field(discriminator="problem")
+    BilayerCase | PureShearCase | TensileCase | FilmCase | MeshCase,
+    Field(discriminator="problem"),
 ]
 _ADAPTER: TypeAdapter = TypeAdapter(Case)
 _PROBLEMS = {
-    "bilayer": BilayerCase, "pure_shear": PureShearCase, "tensile": TensileCase, "mesh": MeshCase
-}  # fmt: skip
+    "bilayer": BilayerCase,
+    "pure_shear": PureShearCase,
+    "tensile": TensileCase,
+    "film": FilmCase,
+    "mesh": MeshCase,
+}
 
 
 def _message(err: dict[str, Any]) -> dict[str, str]:
@@ -439,13 +505,15 @@ def load_case(path: str | Path) -> Any:
 
 
 def anchor_paths(data: dict[str, Any], folder: Path) -> dict[str, Any]:
-    """The case (or study base) ``data`` with its relative ``geometry.mesh_file`` made
-    absolute against ``folder`` (the folder of the file that names it)."""
+    """The case (or study base) ``data`` with its relative ``geometry.mesh_file`` or
+    ``geo_file`` made absolute against ``folder`` (the folder of the file that names it)."""
     geo = data.get("geometry") if isinstance(data, dict) else None
-    if isinstance(geo, dict) and isinstance(geo.get("mesh_file"), str):
-        mf = Path(geo["mesh_file"]).expanduser()
-        if not mf.is_absolute():
-            data = {**data, "geometry": {**geo, "mesh_file": str((folder / mf).absolute())}}
+    for key in ("mesh_file", "geo_file"):
+        if isinstance(geo, dict) and isinstance(geo.get(key), str):
+            mf = Path(geo[key]).expanduser()
+            if not mf.is_absolute():
+                geo = {**geo, key: str((folder / mf).absolute())}
+                data = {**data, "geometry": geo}
     return data
 
 
