@@ -329,9 +329,12 @@ def click(driver, row_id: str, button: str) -> None:
     (again if the row was replaced in between)."""
 
     def go(d):
-        d.find_element(By.ID, row_id).find_element(
-            By.XPATH, f".//button[normalize-space()='{button}']"
-        ).click()
+        try:
+            d.find_element(By.ID, row_id).find_element(
+                By.XPATH, f".//button[normalize-space()='{button}']"
+            ).click()
+        except WebDriverException:  # replaced under the click ("node ... not in the document")
+            return False
         return True
 
     wait(driver, go, 30, f"clicking {button}")
