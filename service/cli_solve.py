@@ -1,9 +1,11 @@
-"""``frde solve CASE.toml --json OUT.json [--h5 FIELDS.h5] [--quiet] [--check-mesh]``: one case
-end to end (``--check-mesh``: and again on a refined mesh, with each output's change)."""
+"""``frde solve CASE.toml --json OUT.json [--h5 FIELDS.h5] [--png OUT.png] [--quiet]
+[--check-mesh]``: one case end to end (``--check-mesh``: and again on a refined mesh, with each
+output's change)."""
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import sys
@@ -25,6 +27,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("case", type=Path, help="case file (.toml or .json)")
     p.add_argument("--json", type=Path, dest="json_out", help="write the result JSON here")
     p.add_argument("--h5", type=Path, help="write the fields here (HDF5, with an .xdmf sidecar)")
+    p.add_argument(
+        "--png",
+        type=Path,
+        help="draw the deformed shape of the last step here (PNG, coloured by |u|)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress or table on the terminal")
     p.add_argument(
         "--check-mesh",
@@ -83,6 +90,21 @@ def _table(result: dict) -> str:
     return "\n".join(lines)
 
 
+def _picture(fields: Path, png: Path, quiet: bool) -> None:
+    from studies.picture import render
+
+    if not Path(fields).is_file():  # no converged step: nothing to draw
+        print(f"frde solve: no picture: the solve wrote no fields for {png}", file=sys.stderr)
+        return
+    try:
+        render(fields, png)
+    except ValueError as exc:
+        print(f"frde solve: no picture: {exc}", file=sys.stderr)
+        return
+    if not quiet:
+        print(f"picture: {png}", file=sys.stderr)
+
+
 def _check_mesh(case, result: dict, quiet: bool) -> dict:
     """Solve the refined case and print each output's change (the check's table)."""
     from solver.mesh_check import compare, refined_case
@@ -116,6 +138,9 @@ def run(args: argparse.Namespace) -> int:
         args.json_out = writable_file(args.json_out, "--json")
     if args.h5 is not None:
         args.h5 = writable_file(args.h5, "--h5")
+    png = getattr(args, "png", None)
+    if png is not None:
+        png = writable_file(png, "--png")
     if not args.quiet and case.problem == "mesh":
         g = case.geometry
         print(f"frde solve {args.case}: mesh {g.mesh_file or g.geo_file}", file=sys.stderr)
@@ -128,7 +153,13 @@ def run(args: argparse.Namespace) -> int:
             + f" (order {m.order})",
             file=sys.stderr,
         )
-    result = solve_case(case, fields_path=args.h5, progress=_progress_printer(args.quiet))
+    with contextlib.ExitStack() as stack:
+        fields = args.h5
+        if png is not None and fields is None:  # the picture needs the fields: a temp file
+            fields = Path(stack.enter_context(tempfile.TemporaryDirectory())) / "fields.h5"
+        result = solve_case(case, fields_path=fields, progress=_progress_printer(args.quiet))
+        if png is not None:
+            _picture(fields, png, args.quiet)
     if args.check_mesh:
         result["mesh_check"] = _check_mesh(case, result, args.quiet)
     if args.json_out is not None:
