@@ -40,9 +40,8 @@ def default_mesh(case: BilayerCase) -> MeshSpec:
     Free tip, by the fibre angle from the length: below 7.5 deg 60 x 8 x 2 with full 3x3x3
     integration (the fibres along the strip switch off inside the active layer, and two
     Gauss points per element through a layer resolve that switch too slowly); 7.5-22.5 deg
-    30 x 12 x 3, also with full integration (the reduced rule left 15 deg 1.2 % low), and
-    22.5-37.5 deg 30 x 8 x 1, both cosine-graded across the width (the strip curves across
-    its width); else (and without fibres) 30 x 4 x 1. Blocked tip: below 7.5 deg
+    30 x 12 x 3 and 22.5-37.5 deg 30 x 8 x 1, both cosine-graded across the width (the strip
+    curves across its width); else (and without fibres) 30 x 4 x 1. Blocked tip: below 7.5 deg
     48 x 16 x 2 with 6 elements through the active layer, graded across the width and through
     each layer (the held face flattens the strip's curl across its width: the blocking force
     is a small difference of large reactions at the edges and the middle, and the fibre switch
@@ -64,8 +63,8 @@ def default_mesh(case: BilayerCase) -> MeshSpec:
             counts = (64, 12, 3) if angle < 22.5 else (96, 8, 3)
     elif angle >= 22.5:
         counts, grading_width = (30, 8, 1), 1.0
-    elif angle >= 7.5:  # the fibre switch again: 2x2x2 points sample it too coarsely
-        counts, grading_width, integration = (30, 12, 3), 1.0, "full"
+    elif angle >= 7.5:  # reduced rule: within 0.2 % of the finest runs (docs/convergence.md)
+        counts, grading_width = (30, 12, 3), 1.0
     else:
         counts, integration = (60, 8, 2), "full"
     return DEFAULT_MESH.model_copy(
