@@ -10,12 +10,15 @@ version. The same inputs are meshed once; the cache folder is ``$FRDE_MESH_CACHE
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
 import re
+import signal
 import tempfile
 import threading
+from collections.abc import Iterator
 from pathlib import Path
 
 FORMAT = 2  # bump when the meshing options below change
@@ -26,6 +29,38 @@ _NAMED = re.compile(r"\b([A-Za-z_]\w*)\s*=\s*DefineNumber\s*\[[^\]]*?Name\s*\"([
 
 class GeoError(ValueError):
     """The .geo cannot be meshed, or a parameter names no number of it."""
+
+
+def _keep_sigpipe_ignored() -> None:
+    """gmsh's initialize sets SIGPIPE back to its default (terminate) for the whole process,
+    behind Python's back, which ignores it: a later write to a closed pipe (a worker pipe, a
+    client that hung up) would then kill the process. Ignore it again, from any thread (libc's
+    ``signal``, since Python's may only be called from the main thread)."""
+    if not hasattr(signal, "SIGPIPE") or signal.getsignal(signal.SIGPIPE) != signal.SIG_IGN:
+        return
+    import ctypes
+
+    libc = ctypes.CDLL(None)
+    libc.signal.restype = ctypes.c_void_p
+    libc.signal.argtypes = [ctypes.c_int, ctypes.c_void_p]
+    libc.signal(int(signal.SIGPIPE), ctypes.c_void_p(1))  # SIG_IGN
+
+
+@contextlib.contextmanager
+def gmsh_session() -> Iterator:
+    """The gmsh module, initialized quietly without signal handlers or config files, for one
+    thread at a time (gmsh is one global state per process); finalized on exit."""
+    import gmsh
+
+    with _LOCK:
+        gmsh.initialize(["-noenv"], readConfigFiles=False, interruptible=False)
+        _keep_sigpipe_ignored()
+        try:
+            gmsh.option.setNumber("General.Terminal", 0)
+            yield gmsh
+        finally:
+            gmsh.finalize()
+            _keep_sigpipe_ignored()
 
 
 def cache_dir() -> Path:
@@ -90,36 +125,31 @@ def mesh_geo(geo: str | Path, parameters: dict[str, float] | None = None,
     if out.is_file():
         return out
     out.parent.mkdir(parents=True, exist_ok=True)
-    with _LOCK:
-        gmsh.initialize(["-noenv"], readConfigFiles=False, interruptible=False)
+    with gmsh_session():
+        # DefineNumber[..., Name "Parameters/x"] takes its value from the ONELAB
+        # parameter of that name; DefineConstant and plain reads from the parser's number
+        onelab = onelab_names(geo.read_text())
+        for k, v in parameters.items():
+            gmsh.parser.setNumber(k, [float(v)])
+            if k in onelab:
+                gmsh.onelab.setNumber(onelab[k], [float(v)])
         try:
-            gmsh.option.setNumber("General.Terminal", 0)
-            # DefineNumber[..., Name "Parameters/x"] takes its value from the ONELAB
-            # parameter of that name; DefineConstant and plain reads from the parser's number
-            onelab = onelab_names(geo.read_text())
-            for k, v in parameters.items():
-                gmsh.parser.setNumber(k, [float(v)])
-                if k in onelab:
-                    gmsh.onelab.setNumber(onelab[k], [float(v)])
-            try:
-                gmsh.open(str(geo))
-                gmsh.option.setNumber("Mesh.MeshSizeFactor", float(size_factor))
-                gmsh.option.setNumber("Mesh.SecondOrderIncomplete", 1)
-                gmsh.option.setNumber("Mesh.ElementOrder", 2)
-                gmsh.model.mesh.generate(3)
-            except Exception as exc:  # noqa: BLE001 - gmsh raises plain Exceptions
-                last = gmsh.logger.getLastError() if hasattr(gmsh, "logger") else ""
-                raise GeoError(f"{geo.name}: gmsh cannot mesh it: {last or exc}") from None
-            if len(gmsh.model.mesh.getElements(3)[0]) == 0:
-                raise GeoError(f"{geo.name}: gmsh made no volume elements (is there a Volume?)")
-            gmsh.option.setNumber("Mesh.MshFileVersion", 4.1)
-            fd, tmp = tempfile.mkstemp(prefix=f".{out.stem}.", suffix=".msh", dir=out.parent)
-            os.close(fd)
-            try:
-                gmsh.write(tmp)
-                os.replace(tmp, out)
-            finally:
-                Path(tmp).unlink(missing_ok=True)
+            gmsh.open(str(geo))
+            gmsh.option.setNumber("Mesh.MeshSizeFactor", float(size_factor))
+            gmsh.option.setNumber("Mesh.SecondOrderIncomplete", 1)
+            gmsh.option.setNumber("Mesh.ElementOrder", 2)
+            gmsh.model.mesh.generate(3)
+        except Exception as exc:  # noqa: BLE001 - gmsh raises plain Exceptions
+            last = gmsh.logger.getLastError() if hasattr(gmsh, "logger") else ""
+            raise GeoError(f"{geo.name}: gmsh cannot mesh it: {last or exc}") from None
+        if len(gmsh.model.mesh.getElements(3)[0]) == 0:
+            raise GeoError(f"{geo.name}: gmsh made no volume elements (is there a Volume?)")
+        gmsh.option.setNumber("Mesh.MshFileVersion", 4.1)
+        fd, tmp = tempfile.mkstemp(prefix=f".{out.stem}.", suffix=".msh", dir=out.parent)
+        os.close(fd)
+        try:
+            gmsh.write(tmp)
+            os.replace(tmp, out)
         finally:
-            gmsh.finalize()
+            Path(tmp).unlink(missing_ok=True)
     return out

@@ -3,6 +3,8 @@ tests, consistent loads, and the errors a user's mesh can cause."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from mesh_files import faces_on, write_gmsh
@@ -81,10 +83,10 @@ def test_bilayer_from_a_gmsh_file_equals_the_builtin_bilayer(tmp_path, monkeypat
 
 def _unit_cube_mesh(cell_type: str, tmp_path, distort: bool = True):
     """A distorted unit cube meshed by gmsh (second order) with its six faces as sets."""
-    gmsh = pytest.importorskip("gmsh")
-    gmsh.initialize(["-v", "0"])
-    gmsh.option.setNumber("General.Terminal", 0)
-    try:
+    pytest.importorskip("gmsh")
+    from solver.fem.gmsh_mesh import gmsh_session
+
+    with gmsh_session() as gmsh:
         gmsh.model.add("cube")
         gmsh.model.occ.addBox(0, 0, 0, 1, 1, 1)
         gmsh.model.occ.synchronize()
@@ -118,8 +120,6 @@ def _unit_cube_mesh(cell_type: str, tmp_path, distort: bool = True):
         path = tmp_path / f"cube-{cell_type}.msh"
         gmsh.option.setNumber("Mesh.MshFileVersion", 4.1)
         gmsh.write(str(path))
-    finally:
-        gmsh.finalize()
     return path
 
 
@@ -327,6 +327,12 @@ def test_geo_parameters_change_the_mesh_and_are_cached(tmp_path, monkeypatch):
         assert m.cell_type == "hexahedron20"
         assert np.ptp(m.points, axis=0) == pytest.approx([4.0, w, 0.5])  # the parameters
     assert meshes[2.0] != meshes[3.5]
+    # gmsh resets SIGPIPE to "terminate" behind Python's back: frde ignores it again
+    status = Path("/proc/self/status")
+    if status.is_file():
+        ignored = next(int(x.split()[1], 16) for x in status.read_text().splitlines()
+                       if x.startswith("SigIgn"))  # fmt: skip
+        assert ignored >> (13 - 1) & 1, "SIGPIPE is no longer ignored after meshing"
     again = mesh_geo(geo, {"width_mm": 2.0, "height_mm": 0.5})
     assert again == meshes[2.0] and len(list((tmp_path / "cache").glob("*.msh"))) == 2
     with pytest.raises(GeoError, match=r"geometry.parameters.widht_mm: block.geo has no number"):
