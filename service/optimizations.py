@@ -216,6 +216,27 @@ class Optimizations:
         for t in list(self.threads.values()):
             t.join(timeout)
 
+    def load(self, rec: dict[str, Any]) -> tuple[Study, Search, Any]:
+        """A record's study, its search and its Optuna study (None before the driver made it)."""
+        study = parse_study(rec["study"])
+        search = search_of(study)
+        if not (self.dir(rec["id"]) / "optuna.db").exists():
+            return study, search, None
+        import optuna
+
+        try:
+            ostudy = optuna.load_study(study_name=study.name, storage=self.storage(rec["id"]))
+        except KeyError:  # the driver has not created it yet
+            ostudy = None
+        return study, search, ostudy
+
+    def ids(self) -> list[str]:
+        """The searches' ids, the newest first."""
+        if not self.root.is_dir():
+            return []
+        recs = [r for d in self.root.iterdir() if (r := self.record(d.name)) is not None]
+        return [r["id"] for r in sorted(recs, key=lambda r: r["created_at"], reverse=True)]
+
     def progress(self, opt_id: str) -> dict[str, Any] | None:
         """The public view: status, trials done/total, the best so far, every trial."""
         rec = self.record(opt_id)
@@ -224,26 +245,15 @@ class Optimizations:
         from studies.optimize import best_trials, counted
         from studies.optimize_output import trial_rows
 
-        study = parse_study(rec["study"])
-        search = search_of(study)
+        _, search, ostudy = self.load(rec)
         trials: list = []
         best: list = []
-        if (self.dir(opt_id) / "optuna.db").exists():
-            import optuna
-
-            try:
-                ostudy = optuna.load_study(study_name=study.name, storage=self.storage(opt_id))
-            except KeyError:  # the driver has not created it yet
-                ostudy = None
-            if ostudy is not None:
-                _, trials = trial_rows(ostudy, search)
-                done = sum(counted(t) for t in ostudy.get_trials(deepcopy=False))
-                best = [{"number": t.number, "params": t.params, "values": t.values}
-                        for t in best_trials(ostudy, search)]  # fmt: skip
-            else:
-                done = 0
-        else:
-            done = 0
+        done = 0
+        if ostudy is not None:
+            _, trials = trial_rows(ostudy, search)
+            done = sum(counted(t) for t in ostudy.get_trials(deepcopy=False))
+            best = [{"number": t.number, "params": t.params, "values": t.values}
+                    for t in best_trials(ostudy, search)]  # fmt: skip
         base = f"/v1/optimizations/{opt_id}"
         return {
             "id": opt_id,

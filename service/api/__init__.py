@@ -88,7 +88,7 @@ def create_app(settings: Settings | None = None, store: Store | None = None) -> 
     app.add_middleware(
         BodyLimit,
         limit=settings.limits.max_body_bytes,
-        per_path={"/v1/meshes": settings.limits.max_mesh_bytes},
+        per_path={p: settings.limits.max_mesh_bytes for p in ("/v1/meshes", "/ui/meshes")},
     )
     app.add_middleware(BearerAuth, token=settings.token)  # outermost: before the body is read
     app.openapi = _openapi(app)

@@ -1,7 +1,8 @@
 """The web dashboard: server-rendered HTML pages (Jinja2) over the same store as the API.
 
 ``/`` jobs, ``/ui/jobs/{id}`` one job, ``/ui/studies`` and ``/ui/studies/{id}`` studies,
-``/ui/new`` the submission form, ``/ui/login`` the token form. Every page is complete HTML
+``/ui/optimizations`` and ``/ui/optimizations/{id}`` design searches, ``/ui/meshes`` uploaded
+meshes, ``/ui/new`` the submission form, ``/ui/login`` the token form. Every page is complete HTML
 without JavaScript; ``static/dashboard.js`` (plain, no build step) only refreshes the parts
 marked ``data-refresh`` once a second. Static files are served from the package under
 ``/ui/static``; nothing is fetched from elsewhere.
@@ -19,8 +20,10 @@ HERE = Path(__file__).resolve().parent
 
 def install(app: FastAPI) -> None:
     """Add the dashboard's routes and its static files to ``app``."""
-    from service.ui import auth, pages
+    from service.ui import auth, meshes, optimizations, pages
 
     app.mount("/ui/static", StaticFiles(directory=HERE / "static"), name="ui-static")
     app.include_router(auth.router)
-    app.include_router(pages.router)
+    app.include_router(optimizations.router)
+    app.include_router(meshes.router)
+    app.include_router(pages.router)  # last: it ends with the catch-all 404 of /ui/...

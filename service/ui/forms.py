@@ -9,7 +9,7 @@ import tomllib
 from dataclasses import dataclass, field
 from typing import Any
 
-STUDY_KEYS = frozenset({"name", "base", "sweep", "extra", "mode", "description"})
+STUDY_KEYS = frozenset({"name", "base", "sweep", "extra", "mode", "description", "optimize"})
 
 
 @dataclass
@@ -52,7 +52,8 @@ def parse_text(text: str, fmt: str) -> tuple[dict[str, Any], str]:
 def detect_kind(data: dict[str, Any], kind: str) -> str:
     if kind in ("case", "study"):
         return kind
-    return "study" if ("base" in data or "sweep" in data or "extra" in data) else "case"
+    study = any(k in data for k in ("base", "sweep", "extra", "optimize"))
+    return "study" if study else "case"
 
 
 # -- placing errors beside lines ------------------------------------------------------------

@@ -18,6 +18,7 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import FileResponse, RedirectResponse, Response
 
 from service.api import jobs as api_jobs
+from service.api import optimizations as api_optimizations
 from service.api import studies as api_studies
 from service.api.problems import Problem
 from service.store import TERMINAL, Job, NotCancellable, Status, Store, Study
@@ -508,6 +509,10 @@ async def new_submit(
         return _form_errors(request, text, kind, fmt, "toml", exc.errors)
     what = forms.detect_kind(data, kind)
     try:
+        if what == "study" and "optimize" in data:  # a design search
+            opt = api_optimizations.manager(request.app)
+            body = await run_in_threadpool(api_optimizations._create, opt, data)
+            return RedirectResponse(f"/ui/optimizations/{body['id']}", status_code=303)
         if what == "study":
             study, _ = await run_in_threadpool(api_studies._submit, store, settings, data, None)
             return RedirectResponse(f"/ui/studies/{study.id}", status_code=303)

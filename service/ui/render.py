@@ -14,10 +14,12 @@ from service.ui import HERE
 
 templates = Jinja2Templates(directory=HERE / "templates")
 
-# the sections of the navigation; optimizations and meshes get their pages later
+# the sections of the navigation
 NAV = [
     ("jobs", "Jobs", "/"),
     ("studies", "Studies", "/ui/studies"),
+    ("optimizations", "Optimizations", "/ui/optimizations"),
+    ("meshes", "Meshes", "/ui/meshes"),
     ("new", "New run", "/ui/new"),
 ]
 

@@ -302,3 +302,107 @@ def test_a_plot_that_fails_does_not_hide_the_study(client, monkeypatch):
     page = client.get(f"/ui/studies/{sid}")
     assert page.status_code == 200 and "No plot yet" in page.text
     assert "fiber_angle_deg=90" in page.text  # the table is there
+
+
+# -- optimizations -------------------------------------------------------------------------
+def test_optimization_pages_show_the_searchs_trials_best_and_plot(tmp_path):
+    """A search submitted from the form (a study with [optimize]) and run by an in-process
+    worker on a formula (value 1 + a/90, feasible for a >= 30, failed for a > 80)."""
+    import json
+
+    from service.api import create_app as make_app
+    from tests.service.test_optimizations_api import BODY, run_worker, wait_for
+
+    settings = Settings(data=tmp_path, lease_s=5.0, poll_s=0.02)
+    body = {**BODY, "optimize": {**BODY["optimize"], "trials": 6}}
+    stop, worker = run_worker(settings)
+    try:
+        with TestClient(make_app(settings)) as c:
+            r = c.post("/ui/new", data={"text": json.dumps(body)}, follow_redirects=False)
+            assert r.status_code == 303, r.text
+            opt_id = r.headers["location"].rsplit("/", 1)[1]
+            assert r.headers["location"] == f"/ui/optimizations/{opt_id}"
+            api = wait_for(c, f"/v1/optimizations/{opt_id}", lambda b: b["status"] != "running")
+            html = c.get(f"/ui/optimizations/{opt_id}").text
+            listing = c.get("/ui/optimizations").text
+            live = c.get(f"/ui/optimizations/{opt_id}/live").text
+            links = re.findall(rf'href="(/ui/optimizations/{opt_id}/files/\d+/[^"]+)"', html)
+            files = {u.rsplit("/", 1)[1]: c.get(u) for u in links}
+    finally:
+        stop.set()
+        worker.join(10)
+
+    assert api["status"] == "finished" and api["trials_done"] == 6
+    (best,) = api["best"]
+    a = best["params"]["active.fiber_angle_deg"]
+    assert best["values"][0] == pytest.approx(1.0 + a / 90.0) and 30.0 <= a <= 80.0
+    assert best["values"][0] == max(t["value"] for t in api["trials"] if t["feasible"] == "true")
+    assert "6 of 6 trials done" in html and 'aria-valuenow="100"' in html
+    assert "6 of 6 trials done" in live and "<html" not in live  # the fragment the script reads
+    assert "data-refresh" not in html  # finished: nothing left to refresh
+    assert re.search(r'class="num best-value">([^<]*)<', html)[1] == f"{best['values'][0]:.6g}"
+    table = re.search(r'<table class="steps" id="trials">(.*?)</table>', html, re.S)[1]
+    assert table.count("<tr>") == 1 + len(api["trials"])  # the header and one row a trial
+    row = re.search(rf'<tr data-id="{opt_id}">(.*?)</tr>', listing, re.S)[1]
+    assert "6/6" in row and f"{best['values'][0]:.6g}" in row
+    # best.json is a case at the best trial's angle; the plot is a real PNG
+    case = files["best.json"].json()
+    assert case["active"]["fiber_angle_deg"] == pytest.approx(a)
+    png = files["objective-vs-trial.png"]
+    assert png.headers["content-type"] == "image/png"
+    assert imread(io.BytesIO(png.content), format="png").shape[0] > 100
+
+
+# -- meshes --------------------------------------------------------------------------------
+def test_meshes_page_uploads_lists_and_shows_errors_next_to_the_field(client, tmp_path):
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "solver"))  # as test_meshes_api
+    from test_mesh_case import GEO, bilayer_as_mesh_case
+
+    r = client.get("/ui/meshes")
+    assert r.status_code == 200 and "No mesh uploaded yet" in r.text
+    fields = Fields(r.text)
+    assert [f["name"] for f in fields.fields] == ["file"] and fields.unlabelled() == []
+    bilayer_as_mesh_case(tmp_path, 90.0, "free")
+    data = (tmp_path / "bilayer.msh").read_bytes()
+    r = client.post("/ui/meshes", files={"file": ("bilayer.msh", data, "application/octet-stream")})
+    assert r.status_code == 201, r.text
+    mesh_id = re.search(r'<code class="mono" id="added-id">([0-9a-f]{64})</code>', r.text)[1]
+    assert f'[geometry] mesh_id = "{mesh_id}"' in r.text
+    api = client.get(f"/v1/meshes/{mesh_id}").json()
+    row = re.search(rf'<tr data-id="{mesh_id}">(.*?)</tr>', r.text, re.S)[1]
+    # the regions and sets the test wrote into the file (not what the store says of it)
+    assert re.search(r'class="regions">([^<]*)<', row)[1] == "active, passive"
+    assert re.search(r'class="sets">([^<]*)<', row)[1] == "clamp, symmetry, tip_face"
+    assert f'<td class="num">{api["elements"]}</td>' in row and "bilayer.msh" in row
+    r = client.post("/ui/meshes", files={"file": ("finger.geo", GEO.encode(), "text/plain")})
+    assert r.status_code == 201 and "finger.geo" in r.text
+    assert len(client.get("/v1/meshes").json()["items"]) == 2
+    # a bad upload: its message beside the field, nothing stored
+    bad = GEO + 'SystemCall "touch /tmp/x";\n'
+    r = client.post("/ui/meshes", files={"file": ("evil.geo", bad.encode(), "text/plain")})
+    assert r.status_code == 422
+    field = re.search(r'<input type="file" id="file"([^>]*)>\s*<p class="field-error" '
+                      r'id="file-error"[^>]*>([^<]*)</p>', r.text)  # fmt: skip
+    assert 'aria-invalid="true"' in field[1]
+    assert "evil.geo" in field[2] and "SystemCall" in field[2]
+    r = client.post("/ui/meshes", files={"file": ("notes.txt", b"hello", "text/plain")})
+    assert r.status_code == 422 and "notes.txt: the file name must end in one of" in r.text
+    assert len(client.get("/v1/meshes").json()["items"]) == 2
+
+
+def test_new_pages_are_in_the_nav_and_behind_the_token(make_client):
+    c = make_client(token=TOKEN)
+    for path in ("/ui/optimizations", "/ui/optimizations/abc", "/ui/meshes"):
+        r = c.get(path, follow_redirects=False)
+        assert r.status_code == 303 and r.headers["location"].startswith("/ui/login")
+    r = c.post("/ui/meshes", files={"file": ("a.geo", b"x", "text/plain")},
+               follow_redirects=False)  # fmt: skip
+    assert r.status_code in (303, 401)
+    c.post("/ui/login", data={"token": TOKEN})
+    for path in ("/ui/optimizations", "/ui/meshes"):
+        r = c.get(path)
+        assert r.status_code == 200 and f'href="{path}" aria-current="page"' in r.text
+    assert c.get("/ui/optimizations/nope").status_code == 404
