@@ -5,8 +5,9 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, File, Request, UploadFile
+from fastapi import APIRouter, File, Query, Request, UploadFile
 from fastapi.concurrency import run_in_threadpool
+from fastapi.responses import RedirectResponse
 
 from service.api.jobs import mesh_store
 from service.meshes import MeshUploadError
@@ -28,8 +29,9 @@ def _page(request: Request, status_code: int = 200, **ctx):
 
 
 @router.get("/ui/meshes")
-def meshes_page(request: Request):
-    return _page(request)
+def meshes_page(request: Request, added: Annotated[str | None, Query(max_length=64)] = None):
+    info = mesh_store(request.app.state.settings).get(added) if added else None
+    return _page(request, added=info)
 
 
 @router.post("/ui/meshes")
@@ -42,4 +44,5 @@ async def meshes_upload(request: Request, file: Annotated[UploadFile | None, Fil
         info = await run_in_threadpool(store.put, file.filename, data)
     except MeshUploadError as exc:
         return _page(request, 422, error=str(exc))
-    return _page(request, 201, added=info)
+    # after the upload, a page that a reload does not submit again
+    return RedirectResponse(f"/ui/meshes?added={info['id']}", status_code=303)

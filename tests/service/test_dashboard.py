@@ -368,7 +368,7 @@ def test_meshes_page_uploads_lists_and_shows_errors_next_to_the_field(client, tm
     bilayer_as_mesh_case(tmp_path, 90.0, "free")
     data = (tmp_path / "bilayer.msh").read_bytes()
     r = client.post("/ui/meshes", files={"file": ("bilayer.msh", data, "application/octet-stream")})
-    assert r.status_code == 201, r.text
+    assert r.status_code == 200 and r.url.path == "/ui/meshes", r.text
     mesh_id = re.search(r'<code class="mono" id="added-id">([0-9a-f]{64})</code>', r.text)[1]
     assert f'[geometry] mesh_id = "{mesh_id}"' in r.text
     api = client.get(f"/v1/meshes/{mesh_id}").json()
@@ -378,7 +378,7 @@ def test_meshes_page_uploads_lists_and_shows_errors_next_to_the_field(client, tm
     assert re.search(r'class="sets">([^<]*)<', row)[1] == "clamp, symmetry, tip_face"
     assert f'<td class="num">{api["elements"]}</td>' in row and "bilayer.msh" in row
     r = client.post("/ui/meshes", files={"file": ("finger.geo", GEO.encode(), "text/plain")})
-    assert r.status_code == 201 and "finger.geo" in r.text
+    assert r.status_code == 200 and "finger.geo" in r.text
     assert len(client.get("/v1/meshes").json()["items"]) == 2
     # a bad upload: its message beside the field, nothing stored
     bad = GEO + 'SystemCall "touch /tmp/x";\n'

@@ -433,3 +433,24 @@ def test_pages_readable_without_javascript(server, shots):
     finally:
         d.quit()
         shutil.rmtree(profile, ignore_errors=True)
+
+
+def test_upload_a_mesh_from_the_meshes_page(logged_in, server, shots, tmp_path):
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "solver"))  # as test_meshes_api
+    from test_mesh_case import bilayer_as_mesh_case
+
+    bilayer_as_mesh_case(tmp_path, 90.0, "free")
+    d = logged_in
+    d.get(server.url + "/")
+    d.find_element(By.LINK_TEXT, "Meshes").click()
+    wait(d, lambda d: d.find_element(By.TAG_NAME, "h1").text == "Meshes", 20, "the meshes page")
+    assert unlabelled(d) == []
+    d.find_element(By.ID, "file").send_keys(str(tmp_path / "bilayer.msh"))
+    d.find_element(By.CSS_SELECTOR, "form.submit-form button[type=submit]").click()
+    added = wait(d, lambda d: d.find_element(By.ID, "added-id"), 60, "the new mesh's id")
+    mesh_id = added.text
+    row = d.find_element(By.CSS_SELECTOR, f'tr[data-id="{mesh_id}"]')
+    assert "bilayer.msh" in row.text
+    assert row.find_element(By.CSS_SELECTOR, ".regions").text == "active, passive"
+    assert [m["id"] for m in server.client.get("/v1/meshes").json()["items"]] == [mesh_id]
+    d.save_screenshot(str(shots / "meshes-uploaded.png"))
