@@ -24,35 +24,21 @@ from pathlib import Path
 
 import numpy as np
 
+from solver.fem.elements import HEX_EDGES, TET_EDGES, WEDGE_EDGES  # mid-edge node order
+
 # corner faces (outward, VTK order) and the mid-edge node of each corner pair
 _HEX_FACES = ((0, 3, 2, 1), (4, 5, 6, 7), (0, 1, 5, 4), (1, 2, 6, 5), (2, 3, 7, 6), (3, 0, 4, 7))
-_HEX_EDGES = (
-    (0, 1),
-    (1, 2),
-    (2, 3),
-    (3, 0),
-    (4, 5),
-    (5, 6),
-    (6, 7),
-    (7, 4),
-    (0, 4),
-    (1, 5),
-    (2, 6),
-    (3, 7),
-)  # fmt: skip  (hex20/27 nodes 8..19)
 _TET_FACES = ((0, 2, 1), (0, 1, 3), (1, 2, 3), (0, 3, 2))
-_TET_EDGES = ((0, 1), (1, 2), (0, 2), (0, 3), (1, 3), (2, 3))  # tet10 nodes 4..9
 _WEDGE_FACES = ((0, 2, 1), (3, 4, 5), (0, 1, 4, 3), (1, 2, 5, 4), (2, 0, 3, 5))
-_WEDGE_EDGES = ((0, 1), (1, 2), (2, 0), (3, 4), (4, 5), (5, 3), (0, 3), (1, 4), (2, 5))
 # cell type -> (corner count, faces, mid-edge nodes or None)
 _TOPOLOGY = {
     "hexahedron": (8, _HEX_FACES, None),
-    "hexahedron20": (8, _HEX_FACES, _HEX_EDGES),
-    "hexahedron27": (8, _HEX_FACES, _HEX_EDGES),
+    "hexahedron20": (8, _HEX_FACES, HEX_EDGES),
+    "hexahedron27": (8, _HEX_FACES, HEX_EDGES),
     "tetra": (4, _TET_FACES, None),
-    "tetra10": (4, _TET_FACES, _TET_EDGES),
+    "tetra10": (4, _TET_FACES, TET_EDGES),
     "wedge": (6, _WEDGE_FACES, None),
-    "wedge15": (6, _WEDGE_FACES, _WEDGE_EDGES),
+    "wedge15": (6, _WEDGE_FACES, WEDGE_EDGES),
 }
 WIDTH_PX, HEIGHT_PX, DPI = 960, 720, 120
 SIDE = (0.09, 0.08, 0.72, 0.26)  # the side view's box, figure fractions (left, bottom, w, h)

@@ -32,7 +32,8 @@ _HEX8 = np.array(
     ],
     dtype=float,
 )
-_HEX_EDGES = [
+# the corner pairs whose mid-edge nodes follow the corners, in VTK order (hex20, tet10, wedge15)
+HEX_EDGES = [
     (0, 1),
     (1, 2),
     (2, 3),
@@ -46,7 +47,7 @@ _HEX_EDGES = [
     (2, 6),
     (3, 7),
 ]
-_HEX20 = np.vstack([_HEX8, [(_HEX8[a] + _HEX8[b]) / 2 for a, b in _HEX_EDGES]])
+_HEX20 = np.vstack([_HEX8, [(_HEX8[a] + _HEX8[b]) / 2 for a, b in HEX_EDGES]])
 _HEX27 = np.vstack(
     [_HEX20, [[-1, 0, 0], [1, 0, 0], [0, -1, 0], [0, 1, 0], [0, 0, -1], [0, 0, 1], [0, 0, 0]]]
 )
@@ -70,13 +71,13 @@ def _lagrange_1d(xi: np.ndarray, node: float):
 
 
 _TET4 = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], dtype=float)
-_TET_EDGES = [(0, 1), (1, 2), (0, 2), (0, 3), (1, 3), (2, 3)]  # VTK order of the mid-nodes
-_TET10 = np.vstack([_TET4, [(_TET4[a] + _TET4[b]) / 2 for a, b in _TET_EDGES]])
+TET_EDGES = [(0, 1), (1, 2), (0, 2), (0, 3), (1, 3), (2, 3)]  # VTK order of the mid-nodes
+_TET10 = np.vstack([_TET4, [(_TET4[a] + _TET4[b]) / 2 for a, b in TET_EDGES]])
 _WEDGE6 = np.array(
     [[0, 0, -1], [1, 0, -1], [0, 1, -1], [0, 0, 1], [1, 0, 1], [0, 1, 1]], dtype=float
 )
-_WEDGE_EDGES = [(0, 1), (1, 2), (2, 0), (3, 4), (4, 5), (5, 3), (0, 3), (1, 4), (2, 5)]
-_WEDGE15 = np.vstack([_WEDGE6, [(_WEDGE6[a] + _WEDGE6[b]) / 2 for a, b in _WEDGE_EDGES]])
+WEDGE_EDGES = [(0, 1), (1, 2), (2, 0), (3, 4), (4, 5), (5, 3), (0, 3), (1, 4), (2, 5)]
+_WEDGE15 = np.vstack([_WEDGE6, [(_WEDGE6[a] + _WEDGE6[b]) / 2 for a, b in WEDGE_EDGES]])
 
 
 def _barycentric(x, y):
@@ -88,7 +89,7 @@ def _tet_polys(cell_type: str, x, y, z):
     L = (1 - x - y - z, x, y, z)
     if cell_type == "tetra":
         return list(L)
-    return [Li * (2 * Li - 1) for Li in L] + [4 * L[a] * L[b] for a, b in _TET_EDGES]
+    return [Li * (2 * Li - 1) for Li in L] + [4 * L[a] * L[b] for a, b in TET_EDGES]
 
 
 def _wedge_polys(cell_type: str, x, y, z):

@@ -24,7 +24,7 @@ def _edge_mids(vertices: np.ndarray, edges) -> np.ndarray:
 
 def _children(cell_type: str) -> list[np.ndarray]:
     """Reference coordinates (in the parent) of each child's nodes: 8 arrays (nn, 3)."""
-    from solver.fem.elements import _TET_EDGES
+    from solver.fem.elements import TET_EDGES
 
     ref = element_for(cell_type).ref_nodes
     if cell_type == "hexahedron20":
@@ -44,7 +44,7 @@ def _children(cell_type: str) -> list[np.ndarray]:
             t = np.array(t)
             if np.linalg.det(t[1:] - t[0]) < 0:  # keep every child positively oriented
                 t = t[[0, 2, 1, 3]]
-            out.append(np.vstack([t, _edge_mids(t, _TET_EDGES)]))
+            out.append(np.vstack([t, _edge_mids(t, TET_EDGES)]))
         return out
     # wedge15: four triangles times two halves of the axis
     p = {0: (0.0, 0.0), 1: (1.0, 0.0), 2: (0.0, 1.0)}
