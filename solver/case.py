@@ -384,8 +384,20 @@ class MeshOptions(_Spec):
     )
 
 
+class StageSpec(_Spec):
+    """One loading stage of a mesh case: its own conditions (beside the case's [[boundary]],
+    which hold in every stage) and the voltage at its end, all ramped from where the previous
+    stage left them (a condition of an earlier stage not listed again is released)."""
+
+    name: str = Field(..., pattern=NAME_PATTERN)
+    increments: int = Field(4, ge=1, le=1000)
+    voltage_V: float = Field(0.0, ge=0.0, le=1e6, description="at the end of the stage")
+    boundary: list[BoundarySpec] = []
+
+
 class MeshCase(_Spec):
-    """Any actuator: a mesh with regions, boundary sets, outputs and a load."""
+    """Any actuator: a mesh with regions, boundary sets, outputs and a load (one ramp, or
+    the stages of ``[[stage]]`` in order)."""
 
     problem: Literal["mesh"] = "mesh"
     geometry: MeshGeometry
@@ -394,6 +406,7 @@ class MeshCase(_Spec):
     point: list[PointSpec] = []
     reaction: list[ReactionSpec] = []
     loading: MeshLoading = MeshLoading()
+    stage: list[StageSpec] = []
     mesh: MeshOptions = MeshOptions()
     solver: SolverSpec = SolverSpec()
 
@@ -403,6 +416,14 @@ class MeshCase(_Spec):
         dup = sorted({n for n in names if names.count(n) > 1})
         if dup:
             raise ValueError(f"output names must be unique: {dup}")
+        stages = [s.name for s in self.stage]
+        if len(set(stages)) < len(stages):
+            raise ValueError(f"stage names must be unique: {stages}")
+        if self.stage and self.loading.voltage_V:
+            raise ValueError(
+                "with [[stage]], give the voltage per stage (stage.voltage_V), not "
+                "loading.voltage_V"
+            )
         return self
 
 

@@ -69,6 +69,17 @@ class ReactionOutput:
 
 
 @dataclass
+class StagePlan:
+    """One stage: its own supports (beside the actuator's, which hold throughout) and the
+    voltage at its end; values ramp from where the previous stage left them."""
+
+    name: str
+    increments: int
+    voltage_V: float
+    supports: list[Support] = field(default_factory=list)
+
+
+@dataclass
 class Actuator:
     """Everything the builder needs; ``source`` names the mesh in messages."""
 
@@ -86,6 +97,9 @@ class Actuator:
     source: str = "the mesh"
     stage_name: str = "load"
     report_voltage: bool = False  # report voltage_V even at 0 V (the built-in bilayer does)
+    stages: list[StagePlan] = field(default_factory=list)  # none: one ramp of everything
+    """Regions' ``field_V_per_mm`` are per ``voltage_V`` (their field at that voltage);
+    with stages, ``voltage_V`` is that reference and each stage scales it."""
 
 
 # --- points ------------------------------------------------------------------------------
@@ -143,29 +157,78 @@ def _set(a: Actuator, name: str, where: str) -> BoundarySet:
     return a.sets[name]
 
 
-def build(a: Actuator) -> ProblemSetup:
-    """The FE problem of an actuator description."""
-    mesh = a.mesh
-    bcs, forces, moving = [], [], False
-    for s in a.supports:
+def _conditions(a: Actuator, supports: list[Support], before: dict, ramped: bool):
+    """Dirichlet conditions and dead forces of ``supports``, each ramped from its value in
+    ``before`` ((set, component, kind) -> value; 0 if absent) to its own (held at it when not
+    ``ramped``); returns them, whether anything moves, and the values they end at."""
+    bcs, forces, moving, after = [], [], False, {}
+    for s in supports:
         bs = _set(a, s.set, s.where or f"support on {s.set!r}")
         for c in s.fix:
             bcs.append(Dirichlet(bs.nodes, c, constant(0.0), f"{s.set} fix {AXES[c]}"))
         for c, v in s.displacement_mm.items():
-            bcs.append(Dirichlet(bs.nodes, c, ramp(0.0, v), f"{s.set} u_{AXES[c]}"))
-            moving |= v != 0.0
+            v0 = before.get((s.set, c, "u"), 0.0) if ramped else v
+            bcs.append(Dirichlet(bs.nodes, c, ramp(v0, v), f"{s.set} u_{AXES[c]}"))
+            moving |= v != v0
+            after[(s.set, c, "u")] = v
         for c, total in s.force_N.items():
             if bs.faces:
-                nodes, w = nodal_weights(mesh.points, bs.faces)
+                nodes, w = nodal_weights(a.mesh.points, bs.faces)
             else:  # a bare node set: equal shares
                 nodes, w = bs.nodes, np.ones(len(bs.nodes))
-            share = total * w / w.sum()
-            forces.append(NodalForces(nodes, c, ramp(0.0 * share, share), f"{s.set} F_{AXES[c]}"))
-            moving |= total != 0.0
-    if not bcs:
-        raise ActuatorError(
-            f"{a.source}: no support fixes or prescribes anything: the body is free to move"
+            f0 = before.get((s.set, c, "f"), 0.0) if ramped else total
+            share = w / w.sum()
+            forces.append(NodalForces(nodes, c, ramp(f0 * share, total * share), f"{s.set} F"))
+            moving |= total != f0
+            after[(s.set, c, "f")] = total
+    return bcs, forces, moving, after
+
+
+def _staged(a: Actuator) -> list[Stage]:
+    """The stages of a staged actuator: the actuator's supports in each (ramped in the first,
+    held after), each stage's own ramped from the previous stage's values."""
+    vref = a.voltage_V if a.voltage_V > 0 else 1.0
+    stages, before, v_prev = [], {}, 0.0
+    for k, plan in enumerate(a.stages):
+        base_bcs, base_forces, base_moving, base_after = _conditions(
+            a, a.supports, before, ramped=k == 0
         )
+        bcs, forces, moving, after = _conditions(a, plan.supports, before, ramped=True)
+        if not bcs + base_bcs:
+            raise ActuatorError(
+                f"{a.source}: stage {plan.name!r} fixes or prescribes nothing: the body is "
+                "free to move"
+            )
+        v0, v1 = v_prev, plan.voltage_V
+
+        def voltage(lam: float, v0=v0, v1=v1) -> float:
+            return v0 + lam * (v1 - v0)
+
+        def values(lam: float, k=k, voltage=voltage) -> dict:
+            return {"stage": k + 1, "load_factor": lam, "voltage_V": voltage(lam)}
+
+        stages.append(Stage(
+            name=plan.name, n_reports=plan.increments, dirichlet=base_bcs + bcs,
+            forces=base_forces + forces,
+            field_scale=lambda lam, voltage=voltage: voltage(lam) / vref, values=values,
+            # a stage that only raises the voltage from zero: the response is even in lam
+            even_in_lam=v0 == 0.0 and v1 > 0 and not (moving or (k == 0 and base_moving)),
+        ))  # fmt: skip
+        before, v_prev = {**before, **base_after, **after}, v1
+    return stages
+
+
+def build(a: Actuator) -> ProblemSetup:
+    """The FE problem of an actuator description."""
+    mesh = a.mesh
+    if a.stages:
+        stages = _staged(a)
+    else:
+        bcs, forces, moving, _ = _conditions(a, a.supports, {}, ramped=True)
+        if not bcs:
+            raise ActuatorError(
+                f"{a.source}: no support fixes or prescribes anything: the body is free to move"
+            )
     points = []
     for p in a.points:
         hit = locate(mesh, np.asarray(p.at_mm, float))
@@ -184,16 +247,17 @@ def build(a: Actuator) -> ProblemSetup:
     def values(lam: float) -> dict:
         return {"voltage_V": lam * V} if V > 0 or a.report_voltage else {"load_factor": lam}
 
-    stage = Stage(
-        name=a.stage_name,
-        n_reports=a.increments,
-        dirichlet=bcs,
-        forces=forces,
-        field_scale=(lambda lam: lam) if electric else (lambda lam: 0.0),
-        values=values,
-        # only the field moves, and it enters squared: predictors extrapolate in lam**2
-        even_in_lam=(electric or a.report_voltage) and not moving,
-    )
+    if not a.stages:
+        stages = [Stage(
+            name=a.stage_name,
+            n_reports=a.increments,
+            dirichlet=bcs,
+            forces=forces,
+            field_scale=(lambda lam: lam) if electric else (lambda lam: 0.0),
+            values=values,
+            # only the field moves, and it enters squared: predictors extrapolate in lam**2
+            even_in_lam=(electric or a.report_voltage) and not moving,
+        )]  # fmt: skip
 
     def step_values(rep: Report) -> dict:
         out = dict(rep.values)
@@ -206,5 +270,5 @@ def build(a: Actuator) -> ProblemSetup:
         return out
 
     return ProblemSetup(
-        mesh, a.regions, [stage], a.options, step_values, a.provenance, quad_order=a.quad_order
+        mesh, a.regions, stages, a.options, step_values, a.provenance, quad_order=a.quad_order
     )

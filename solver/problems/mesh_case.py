@@ -29,6 +29,7 @@ from solver.problems.actuator import (
     ActuatorError,
     PointOutput,
     ReactionOutput,
+    StagePlan,
     Support,
 )
 from solver.problems.common import ProblemSetup, newton_options
@@ -203,7 +204,8 @@ def build(case: MeshCase, mesh_data: ActuatorMesh | None = None) -> ProblemSetup
         )
     if (in_region > 1).any():
         raise MeshInputError(f"{fname}: volume groups overlap (a cell in two regions)")
-    V = case.loading.voltage_V
+    # the regions' fields at the reference voltage: the case's, or the largest of its stages
+    V = max((s.voltage_V for s in case.stage), default=case.loading.voltage_V)
     regions = {}
     for name, spec in case.regions.items():
         field = np.zeros(3)
@@ -212,12 +214,19 @@ def build(case: MeshCase, mesh_data: ActuatorMesh | None = None) -> ProblemSetup
             field = V / spec.electrode_gap_mm * d / np.linalg.norm(d)
         regions[name] = Region(mesh.regions[name], spec.build(), field)
 
-    supports = [
-        Support(b.set, tuple(AXES[c] for c in b.fix),
-                {AXES[c]: v for c, v in b.displacement_mm.items()},
-                {AXES[c]: v for c, v in b.force_N.items()}, where=f"boundary[{i}]")
-        for i, b in enumerate(case.boundary)
-    ]  # fmt: skip
+    def supports_of(boundary, where: str) -> list[Support]:
+        return [
+            Support(b.set, tuple(AXES[c] for c in b.fix),
+                    {AXES[c]: v for c, v in b.displacement_mm.items()},
+                    {AXES[c]: v for c, v in b.force_N.items()}, where=f"{where}[{i}]")
+            for i, b in enumerate(boundary)
+        ]  # fmt: skip
+
+    supports = supports_of(case.boundary, "boundary")
+    stages = [
+        StagePlan(s.name, s.increments, s.voltage_V, supports_of(s.boundary, f"stage.{s.name}"))
+        for s in case.stage
+    ]
     points = [PointOutput(p.name, tuple(p.at_mm)) for p in case.point]
     reactions = [ReactionOutput(f"{r.name}_N", r.set, AXES[r.component]) for r in case.reaction]
     prov = {
@@ -232,5 +241,5 @@ def build(case: MeshCase, mesh_data: ActuatorMesh | None = None) -> ProblemSetup
         quad = 2 if rule == "reduced" else element_for(mesh.cell_type).quad_order
     return actuator.build(
         Actuator(mesh, sets, regions, supports, points, reactions, V, case.loading.increments,
-                 newton_options(case.solver), quad, prov, source=fname)
+                 newton_options(case.solver), quad, prov, source=fname, stages=stages)
     )  # fmt: skip

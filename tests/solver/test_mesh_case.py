@@ -410,3 +410,41 @@ def test_refined_case_doubles_every_direction_and_compare_takes_the_largest_chan
     assert out["outputs"]["f_N"]["relative_change"] == pytest.approx(1e-20 / 2e-20)
     assert [w.split()[0] for w in out["warnings"]] == ["a_mm", "f_N"]
     assert "voltage_V" not in out["outputs"]
+
+
+def test_staged_loading_ends_where_the_one_ramp_ends(tmp_path):
+    """A hyperelastic equilibrium does not depend on the path to it: stretching a fibre
+    block, then holding it and raising the voltage (two [[stage]]s) ends in the state of one
+    ramp of both together, and the stretch stage alone is the homogeneous uniaxial state."""
+    from solver.homogeneous import uniaxial
+
+    path = _unit_cube_mesh("tetra10", tmp_path)
+    rollers = [{"set": f"{a}0", "fix": [a]} for a in "xyz"]
+    pull = {"set": "x1", "displacement_mm": {"x": 0.2}}
+    base = {
+        "problem": "mesh", "geometry": {"mesh_file": str(path)},
+        "regions": {"body": {"material": "cotton-silicone", "fiber_angle_deg": 45.0,
+                             "electrode_gap_mm": 1.0}},
+        "boundary": rollers,
+        "point": [{"name": "c", "at_mm": [1.0, 1.0, 1.0]}],
+        "reaction": [{"name": "pull", "set": "x1", "component": "x"}],
+    }  # fmt: skip
+    staged = solve_case({**base, "stage": [
+        {"name": "stretch", "increments": 2, "boundary": [pull]},
+        {"name": "voltage", "increments": 2, "voltage_V": 20000.0, "boundary": [pull]},
+    ]})  # fmt: skip
+    ramp = solve_case({**base, "boundary": rollers + [pull],
+                       "loading": {"voltage_V": 20000.0, "increments": 2}})  # fmt: skip
+    assert staged["status"] == ramp["status"] == "completed"
+    steps = staged["steps"]
+    assert [(s["stage"], s["voltage_V"]) for s in steps] == [(1, 0.0), (1, 0.0), (2, 1e4), (2, 2e4)]
+    mat = parse_case(base).regions["body"].build()
+    hom = uniaxial(mat, stretch=[1.2])
+    assert steps[1]["c_uy_mm"] == pytest.approx(hom.lateral_stretch[0, 0] - 1.0, rel=1e-6)
+    assert steps[1]["pull_N"] == pytest.approx(hom.nominal_stress[0], rel=1e-6)
+    end, other = steps[-1], ramp["steps"][-1]
+    for key in ("c_ux_mm", "c_uy_mm", "c_uz_mm", "pull_N"):
+        assert end[key] == pytest.approx(other[key], rel=1e-7, abs=1e-12)
+    assert end["c_uz_mm"] != pytest.approx(steps[1]["c_uz_mm"], rel=1e-3)  # the field acted
+    with pytest.raises(CaseError, match="give the voltage per stage"):
+        parse_case({**base, "stage": [{"name": "a"}], "loading": {"voltage_V": 1.0}})
