@@ -15,6 +15,7 @@ component on a set.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -98,6 +99,9 @@ class Actuator:
     stage_name: str = "load"
     report_voltage: bool = False  # report voltage_V even at 0 V (the built-in bilayer does)
     stages: list[StagePlan] = field(default_factory=list)  # none: one ramp of everything
+    derived: Callable[[Report, dict], dict] | None = None
+    """A preset's own outputs: the step row from the report and the generic row (load,
+    points, reactions) it may use, e.g. a gauge stretch between two node planes."""
     """Regions' ``field_V_per_mm`` are per ``voltage_V`` (their field at that voltage);
     with stages, ``voltage_V`` is that reference and each stage scales it."""
 
@@ -267,7 +271,7 @@ def build(a: Actuator) -> ProblemSetup:
         for r, nodes in reactions:
             f = r.factor * reaction(rep, nodes, r.component)
             out[r.key] = abs(f) if r.magnitude else f
-        return out
+        return a.derived(rep, out) if a.derived is not None else out
 
     return ProblemSetup(
         mesh, a.regions, stages, a.options, step_values, a.provenance, quad_order=a.quad_order

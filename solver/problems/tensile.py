@@ -5,7 +5,8 @@ Strip L (X) x W (Y) x T (Z) with fibres at +-theta in the X-Y plane; both ends c
 stretch of the middle third, the nominal stress (force / (W T)) and the force, beside the
 exact homogeneous uniaxial stress at the same gauge stretch. The strip is mirror-symmetric
 about Y = W/2 and Z = T/2 (a +-theta pair maps onto itself): with even counts a quarter is
-modelled.
+modelled. A preset of the general actuator description (``solver.problems.actuator``), with
+the gauge stretch and the homogeneous stress as its own outputs.
 """
 
 from __future__ import annotations
@@ -14,9 +15,11 @@ import numpy as np
 
 from solver.case import MeshSpec, TensileCase
 from solver.fem.assembly import Region
-from solver.fem.constraints import Dirichlet, constant, ramp
-from solver.fem.newton import Report, Stage
-from solver.problems.common import ProblemSetup, box_mesh, newton_options, reaction
+from solver.fem.boundary import BoundarySet
+from solver.fem.newton import Report
+from solver.problems import actuator
+from solver.problems.actuator import Actuator, ReactionOutput, Support
+from solver.problems.common import ProblemSetup, box_mesh, newton_options
 
 DEFAULT_INTEGRATION = "full"  # hex20 Gauss rule when a case does not say (docs/elements.md)
 DEFAULT_MESH = MeshSpec(
@@ -55,39 +58,30 @@ def build(case: TensileCase) -> ProblemSetup:
     mesh = _remap_x(mesh, 3 * n3, xs, L)
     mat = case.material.build()
     regions = {"strip": Region(mesh.regions["strip"], mat, np.zeros(3))}
-    left = mesh.nodes_where(lambda x, y, z: np.isclose(x, 0.0))
-    right = mesh.nodes_where(lambda x, y, z: np.isclose(x, L))
-    g1 = mesh.nodes_where(lambda x, y, z: np.isclose(x, L / 3))
-    g2 = mesh.nodes_where(lambda x, y, z: np.isclose(x, 2 * L / 3))
-    bcs = [Dirichlet(left, c, constant(0.0), "fixed end") for c in range(3)]
-    bcs += [
-        Dirichlet(right, 0, ramp(0.0, (ld.stretch - 1.0) * L), "pulled end x"),
-        Dirichlet(right, 1, constant(0.0), "pulled end y"),
-        Dirichlet(right, 2, constant(0.0), "pulled end z"),
+
+    def plane(x0: float) -> BoundarySet:
+        return BoundarySet(mesh.nodes_where(lambda x, y, z: np.isclose(x, x0)))
+
+    sets = {"left": plane(0.0), "right": plane(L), "gauge_1": plane(L / 3),
+            "gauge_2": plane(2 * L / 3)}  # fmt: skip
+    supports = [
+        Support("left", fix=(0, 1, 2)),
+        Support("right", fix=(1, 2), displacement_mm={0: (ld.stretch - 1.0) * L}),
     ]
     if sym:
-        bcs.append(
-            Dirichlet(mesh.nodes_where(lambda x, y, z: np.isclose(y, W / 2)), 1, constant(0.0))
-        )
-        bcs.append(
-            Dirichlet(mesh.nodes_where(lambda x, y, z: np.isclose(z, T / 2)), 2, constant(0.0))
-        )
-    factor = 4.0 if sym else 1.0
-    stage = Stage(
-        name="stretch",
-        n_reports=ld.increments,
-        dirichlet=bcs,
-        values=lambda lam: {"end_stretch": 1.0 + lam * (ld.stretch - 1.0)},
-    )
+        sets["mirror_y"] = BoundarySet(mesh.nodes_where(lambda x, y, z: np.isclose(y, W / 2)))
+        sets["mirror_z"] = BoundarySet(mesh.nodes_where(lambda x, y, z: np.isclose(z, T / 2)))
+        supports += [Support("mirror_y", fix=(1,)), Support("mirror_z", fix=(2,))]
+    g1, g2 = sets["gauge_1"].nodes, sets["gauge_2"].nodes
 
-    def step_values(rep: Report) -> dict:
-        gauge = 1.0 + (rep.u[g2, 0].mean() - rep.u[g1, 0].mean()) / (L / 3)
-        force = factor * reaction(rep, right, 0)
+    def derived(rep: Report, row: dict) -> dict:
         from solver.homogeneous import uniaxial
 
+        gauge = 1.0 + (rep.u[g2, 0].mean() - rep.u[g1, 0].mean()) / (L / 3)
+        force = row["force_N"]
         return {
             "stretch": float(gauge),
-            "end_stretch": rep.values["end_stretch"],
+            "end_stretch": 1.0 + row["load_factor"] * (ld.stretch - 1.0),
             "force_N": force,
             "nominal_stress_MPa": force / (W * T),
             "homogeneous_stress_MPa": float(uniaxial(mat, [gauge]).nominal_stress[0]),
@@ -97,15 +91,15 @@ def build(case: TensileCase) -> ProblemSetup:
         "symmetry": "quarter model Y <= W/2, Z <= T/2 (mirror planes)" if sym else "full strip",
         "mesh": ms.model_dump(),
     }
-    return ProblemSetup(
-        mesh,
-        regions,
-        [stage],
-        newton_options(case.solver),
-        step_values,
-        prov,
-        quad_order=ms.quadrature_order(DEFAULT_INTEGRATION),
-    )
+    return actuator.build(
+        Actuator(
+            mesh, sets, regions, supports, points=[],
+            reactions=[ReactionOutput("force_N", "right", 0, 4.0 if sym else 1.0)],
+            voltage_V=0.0, increments=ld.increments, options=newton_options(case.solver),
+            quad_order=ms.quadrature_order(DEFAULT_INTEGRATION), provenance=prov,
+            source="the tensile strip", stage_name="stretch", derived=derived,
+        )
+    )  # fmt: skip
 
 
 def _graded(a: float, b: float, n: int, grading: float, towards: str) -> np.ndarray:
