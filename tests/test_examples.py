@@ -55,10 +55,12 @@ def test_gripper_finger_case_and_study(tmp_path):
             r["step"] == "4"]  # fmt: skip
     grip = {(r["geometry.parameters.tip_width_mm"], r["regions.active_root.fiber_angle_deg"]):
             float(r["grip_N"]) for r in rows}  # fmt: skip
-    assert len(grip) == 5 and all(g > 0 for g in grip.values())
+    assert len(grip) == 5
     # a wider tip is stiffer in bending, so the held tip takes more force
-    assert grip[("8.0", "90.0")] > grip[("4.0", "90.0")]
-    assert grip[("4.0", "90.0")] > grip[("4.0", "")] > grip[("4.0", "0.0")]
+    assert grip[("8.0", "90.0")] > grip[("4.0", "90.0")] > 0
+    # 90 deg fibres add to the fibre-free grip; 0 deg fibres leave almost none (its sign is
+    # not certain: it changes with the mesh)
+    assert grip[("4.0", "90.0")] > grip[("4.0", "")] > 10 * abs(grip[("4.0", "0.0")])
     assert (tmp_path / "study" / "outputs-vs-tip-width-mm.png").is_file()
 
 

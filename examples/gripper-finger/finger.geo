@@ -12,8 +12,8 @@ tip_width_mm = DefineNumber[5, Name "Parameters/tip_width_mm"];
 electrode_length_mm = DefineNumber[40, Name "Parameters/electrode_length_mm"];
 passive_mm = DefineNumber[0.25, Name "Parameters/passive_mm"];
 active_mm = DefineNumber[0.25, Name "Parameters/active_mm"];
-elements_root = DefineNumber[12, Name "Parameters/elements_root"];
-elements_tip = DefineNumber[6, Name "Parameters/elements_tip"];
+elements_root = DefineNumber[24, Name "Parameters/elements_root"];
+elements_tip = DefineNumber[12, Name "Parameters/elements_tip"];
 elements_width = DefineNumber[2, Name "Parameters/elements_width"];
 elements_layer = DefineNumber[2, Name "Parameters/elements_layer"];
 

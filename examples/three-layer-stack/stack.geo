@@ -7,7 +7,7 @@ length_mm = DefineNumber[50, Name "Parameters/length_mm"];
 width_mm = DefineNumber[10, Name "Parameters/width_mm"];
 passive_mm = DefineNumber[0.5, Name "Parameters/passive_mm"];
 active_mm = DefineNumber[0.25, Name "Parameters/active_mm"];
-elements_length = DefineNumber[20, Name "Parameters/elements_length"];
+elements_length = DefineNumber[40, Name "Parameters/elements_length"];
 elements_width = DefineNumber[4, Name "Parameters/elements_width"];
 elements_layer = DefineNumber[2, Name "Parameters/elements_layer"];
 
