@@ -361,7 +361,11 @@ class Store:
         limit: int = 100,
     ) -> list[Job]:
         """Jobs in submission order, keyset-paginated by ``seq``."""
-        where, args = ["seq > ?"], [after_seq]
+        return self._jobs("seq > ?", after_seq, status, study_id, "seq", limit)
+
+    def _jobs(self, after: str, seq, status, study_id, order: str, limit: int) -> list[Job]:
+        """Jobs past ``seq`` by the ``after`` condition, filtered and ordered (one query)."""
+        where, args = [after] if seq is not None else ["1"], [seq] if seq is not None else []
         if status is not None:
             where.append("status = ?")
             args.append(str(status))
@@ -369,7 +373,7 @@ class Store:
             where.append("study_id = ?")
             args.append(study_id)
         rows = self._con().execute(
-            f"SELECT {_JOB_COLUMNS} FROM jobs WHERE {' AND '.join(where)} ORDER BY seq LIMIT ?",
+            f"SELECT {_JOB_COLUMNS} FROM jobs WHERE {' AND '.join(where)} ORDER BY {order} LIMIT ?",
             (*args, limit),
         )
         return [_job(r) for r in rows]
@@ -378,19 +382,7 @@ class Store:
         self, *, status: Status | None = None, before_seq: int | None = None, limit: int = 100
     ) -> list[Job]:
         """The newest jobs first (the dashboard's list), keyset-paginated by ``seq``."""
-        where, args = ["1"], []
-        if status is not None:
-            where.append("status = ?")
-            args.append(str(status))
-        if before_seq is not None:
-            where.append("seq < ?")
-            args.append(before_seq)
-        rows = self._con().execute(
-            f"SELECT {_JOB_COLUMNS} FROM jobs WHERE {' AND '.join(where)}"
-            " ORDER BY seq DESC LIMIT ?",
-            (*args, limit),
-        )
-        return [_job(r) for r in rows]
+        return self._jobs("seq < ?", before_seq, status, None, "seq DESC", limit)
 
     def list_studies(self, limit: int = 100) -> list[Study]:
         """The newest studies first."""

@@ -77,24 +77,33 @@ def _face_children(face_type: str) -> list[np.ndarray]:
     raise ValueError(f"cannot refine {face_type} faces (second-order faces only)")
 
 
-class _Merger:
-    """Assigns one index per distinct position (rounded to a tolerance of the mesh size)."""
+def merge_points(xyz: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
+    """(distinct points (m, 3), index (n,) of each input point among them): points closer
+    than ``tol`` are one. Vectorized: round to a grid of ``tol``, then join the grid cells
+    whose representatives lie within ``tol`` (two copies of one point that straddle a cell
+    boundary), so no copy is left apart, however the round-off falls."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
 
-    def __init__(self, size: float):
-        self.tol = 1e-9 * max(size, 1e-300)
-        self.index: dict[tuple, int] = {}
-        self.points: list[np.ndarray] = []
-
-    def ids(self, xyz: np.ndarray) -> np.ndarray:
-        keys = np.round(xyz / self.tol).astype(np.int64)
-        out = np.empty(len(xyz), np.int64)
-        for i, k in enumerate(map(tuple, keys)):
-            j = self.index.get(k)
-            if j is None:
-                j = self.index[k] = len(self.points)
-                self.points.append(xyz[i])
-            out[i] = j
-        return out
+    keys = np.round(xyz / tol).astype(np.int64)
+    _, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
+    reps = xyz[first]
+    pairs = cKDTree(reps).query_pairs(r=tol, output_type="ndarray")
+    if len(pairs):
+        graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), (len(reps),) * 2)
+        _, label = connected_components(graph, directed=False)
+    else:
+        label = np.arange(len(reps))
+    # number the merged points in order of first appearance (a stable, readable numbering)
+    order = np.full(label.max() + 1, -1)
+    seen = label[inverse.ravel()]
+    _, firsts = np.unique(seen, return_index=True)
+    order[seen[np.sort(firsts)]] = np.arange(len(firsts))
+    ids = order[seen]
+    points = np.empty((len(firsts), 3))
+    points[ids] = xyz
+    return points, ids
 
 
 def refine_uniform(mesh: Mesh, sets: dict[str, BoundarySet] | None = None):
@@ -105,31 +114,42 @@ def refine_uniform(mesh: Mesh, sets: dict[str, BoundarySet] | None = None):
         )
     elem = element_for(mesh.cell_type)
     X = mesh.points[mesh.cells]  # (ne, nn, 3)
-    merger = _Merger(float(np.ptp(mesh.points, axis=0).max()))
     kids = _children(mesh.cell_type)
-    cells = np.empty((mesh.n_elements, len(kids), elem.n_nodes), np.int64)
-    for k, xi in enumerate(kids):
+    # every child node and child-face node, placed through its parent's shape functions
+    blocks: list[np.ndarray] = []  # (..., 3) coordinates, merged below in one pass
+    for xi in kids:
         N, _ = elem.shape(xi)
-        xyz = np.einsum("qa,eai->eqi", N, X).reshape(-1, 3)
-        cells[:, k] = merger.ids(xyz).reshape(mesh.n_elements, -1)
+        blocks.append(np.einsum("qa,eai->eqi", N, X))  # (ne, nn, 3)
+    face_blocks: list[tuple[str, str, int, int]] = []  # set, face type, first block, count
+    for name, bs in (sets or {}).items():
+        for face_type, conn in bs.faces:
+            children = _face_children(face_type)
+            face_blocks.append((name, face_type, len(blocks), len(children)))
+            for xi in children:
+                N, _ = face_shape(face_type, xi)
+                blocks.append(np.einsum("qa,fai->fqi", N, mesh.points[conn]))
+        if not bs.faces:  # a bare node set: its old nodes keep their positions
+            face_blocks.append((name, "", len(blocks), 1))
+            blocks.append(mesh.points[bs.nodes][:, None])
+    sizes = [b.size // 3 for b in blocks]
+    size = float(np.ptp(mesh.points, axis=0).max())
+    points, ids = merge_points(np.concatenate([b.reshape(-1, 3) for b in blocks]),
+                               1e-9 * max(size, 1e-300))  # fmt: skip
+    parts = np.split(ids, np.cumsum(sizes)[:-1])
+    ids_of = [p.reshape(b.shape[:-1]) for p, b in zip(parts, blocks, strict=True)]
+    cells = np.stack(ids_of[: len(kids)], axis=1).reshape(-1, elem.n_nodes)
     regions = {
         name: (els[:, None] * len(kids) + np.arange(len(kids))).ravel()
         for name, els in mesh.regions.items()
     }
-    new_sets: dict[str, BoundarySet] = {}
-    for name, bs in (sets or {}).items():
-        faces = []
-        for face_type, conn in bs.faces:
-            Xf = mesh.points[conn]
-            parts = []
-            for xi in _face_children(face_type):
-                N, _ = face_shape(face_type, xi)
-                xyz = np.einsum("qa,fai->fqi", N, Xf).reshape(-1, 3)
-                parts.append(merger.ids(xyz).reshape(len(conn), -1))
-            faces.append((face_type, np.concatenate(parts)))
-        nodes = np.unique(np.concatenate([c.ravel() for _, c in faces])) if faces else None
-        if nodes is None:  # a bare node set: its old nodes keep their positions
-            nodes = merger.ids(mesh.points[bs.nodes])
-        new_sets[name] = BoundarySet(nodes, faces)
-    fine = Mesh(np.array(merger.points), cells.reshape(-1, elem.n_nodes), mesh.cell_type, regions)
-    return fine, new_sets
+    new_sets = {name: BoundarySet(np.zeros(0, np.int64)) for name in sets or {}}
+    for name, face_type, first, count in face_blocks:
+        chunk = ids_of[first : first + count]
+        if face_type:
+            new_sets[name].faces.append((face_type, np.concatenate(chunk)))
+        else:
+            new_sets[name].nodes = chunk[0].ravel()
+    for bs in new_sets.values():
+        if bs.faces:
+            bs.nodes = np.unique(np.concatenate([c.ravel() for _, c in bs.faces]))
+    return Mesh(points, cells, mesh.cell_type, regions), new_sets

@@ -448,3 +448,16 @@ def test_staged_loading_ends_where_the_one_ramp_ends(tmp_path):
     assert end["c_uz_mm"] != pytest.approx(steps[1]["c_uz_mm"], rel=1e-3)  # the field acted
     with pytest.raises(CaseError, match="give the voltage per stage"):
         parse_case({**base, "stage": [{"name": "a"}], "loading": {"voltage_V": 1.0}})
+
+
+def test_merging_refined_nodes_joins_copies_that_straddle_a_rounding_boundary():
+    """Two copies of one node computed by different parents differ by round-off; rounding
+    alone would split a pair that falls either side of a grid line (a crack in the mesh)."""
+    from solver.fem.refine import merge_points
+
+    tol = 1e-9
+    edge = 0.5 * tol  # exactly where rounding to the tol grid flips
+    xyz = np.array([[edge - 1e-18, 0, 0], [edge + 1e-18, 0, 0], [1.0, 0, 0], [edge, 0, 0]])
+    points, ids = merge_points(xyz, tol)
+    assert ids.tolist() == [0, 0, 1, 0] and len(points) == 2
+    assert points[1].tolist() == [1.0, 0.0, 0.0]
