@@ -9,7 +9,10 @@ Energy per reference volume, in MPa (= N/mm^2 = mJ/mm^3), for deformation gradie
       - eps/2 J C^-1 : (E (x) E)                                    electric term
 
 Every kernel is pure and batch-first: leading axes of ``F`` and ``E`` broadcast.
-All derivatives are taken with the nominal field ``E`` held fixed.
+All derivatives are taken with the nominal field ``E`` held fixed. The four parts are the
+terms of ``solver.material_terms`` (each with its own energy, stress and tangent): FiberDE
+adds them up, and the electric term also gives D0 = -dW/dE and its derivatives, which the
+potential formulation needs (``coupled``).
 """
 
 from __future__ import annotations
@@ -19,26 +22,22 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from solver.material_terms import (
+    I3,
+    SWITCH_ROUNDOFF,
+    FiberFamilies,
+    IdealDielectric,
+    Kinematics,
+    MooneyRivlin,
+    TangentSum,
+    VolumePenalty,
+)
 from solver.permittivity import maxwell_garnett
+
+__all__ = ["FiberDE", "SWITCH_ROUNDOFF", "EPS0_MPA_MM2_PER_V2", "preset", "push_forward"]
 
 EPS0_MPA_MM2_PER_V2 = 8.854187e-12
 """Vacuum permittivity in MPa mm^2 / V^2, so that eps * E^2 is in MPa for E in V/mm."""
-
-SWITCH_ROUNDOFF = 1e-12
-"""Below the fibre switch I_f = 1 by less than this (round-off), the tangent already takes the
-tension branch: an unstretched fibre (a flat start, where I_f = 1 up to round-off) then
-stiffens the first Newton step. Energy and stress are unchanged (dpsi/dI_f = 0 at I_f = 1)."""
-
-I3 = np.eye(3)
-_II_MINUS_ISYM = I3[:, :, None, None] * I3[None, None, :, :] - 0.5 * (
-    I3[:, None, :, None] * I3[None, :, None, :] + I3[:, None, None, :] * I3[None, :, :, None]
-)
-"""I (x) I - I^sym, the constant 4th-order tensor of the C01 term's second derivative."""
-
-
-def _outer(A: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """(A (x) B)_ijkl = A_ij B_kl for batches of 3x3 tensors."""
-    return A[..., :, :, None, None] * B[..., None, None, :, :]
 
 
 def _sym_product(A: np.ndarray, B: np.ndarray | None = None) -> np.ndarray:
@@ -48,21 +47,6 @@ def _sym_product(A: np.ndarray, B: np.ndarray | None = None) -> np.ndarray:
     t1 = A[..., :, None, :, None] * B[..., None, :, None, :]
     t2 = A[..., :, None, None, :] * B[..., None, :, :, None]
     return 0.5 * (t1 + t2)
-
-
-def _inverse_symmetric(C: np.ndarray) -> np.ndarray:
-    """Inverse of a batch of symmetric 3x3 matrices by cofactors (faster than a batched LU)."""
-    c00, c01, c02 = C[..., 0, 0], C[..., 0, 1], C[..., 0, 2]
-    c11, c12, c22 = C[..., 1, 1], C[..., 1, 2], C[..., 2, 2]
-    a00 = c11 * c22 - c12 * c12
-    a01 = c02 * c12 - c01 * c22
-    a02 = c01 * c12 - c02 * c11
-    a11 = c00 * c22 - c02 * c02
-    a12 = c01 * c02 - c00 * c12
-    a22 = c00 * c11 - c01 * c01
-    det = c00 * a00 + c01 * a01 + c02 * a02
-    adj = np.stack([a00, a01, a02, a01, a11, a12, a02, a12, a22], axis=-1)
-    return (adj / det[..., None]).reshape(C.shape)
 
 
 def push_forward(CC: np.ndarray, F: np.ndarray) -> np.ndarray:
@@ -151,59 +135,32 @@ class FiberDE:
         e2 = np.cross(n, e1)
         return np.array([math.cos(t) * e1 + math.sin(t) * e2, math.cos(t) * e1 - math.sin(t) * e2])
 
-    # ------------------------------------------------------------------ kinematics
-    def _state(self, F: np.ndarray, E: np.ndarray | None):
-        F = np.asarray(F, dtype=float)
-        if F.shape[-2:] != (3, 3):
-            raise ValueError(f"F must have shape (..., 3, 3), got {F.shape}")
-        if E is None:
-            E = np.zeros(3)
-        E = np.asarray(E, dtype=float)
-        if E.shape[-1:] != (3,):
-            raise ValueError(f"E must have shape (..., 3), got {E.shape}")
-        shape = np.broadcast_shapes(F.shape[:-2], E.shape[:-1])
-        F = np.broadcast_to(F, shape + (3, 3))
-        E = np.broadcast_to(E, shape + (3,))
-        C = np.swapaxes(F, -1, -2) @ F
-        J = np.linalg.det(F)
-        Ci = _inverse_symmetric(C)
-        I1 = np.trace(C, axis1=-2, axis2=-1)
-        I2 = 0.5 * (I1**2 - (C * C).sum(axis=(-2, -1)))  # tr(C C) of the symmetric C
-        return F, E, C, J, Ci, I1, I2
+    # ------------------------------------------------------------------ the terms
+    @property
+    def mechanical_terms(self) -> tuple:
+        """The strain-energy terms: Mooney-Rivlin, the fibre families (if any), the penalty."""
+        terms: list = [MooneyRivlin(self.c10, self.c01)]
+        if self.has_fibers:
+            dirs = tuple(tuple(map(float, a)) for a in self.fiber_directions())
+            terms.append(FiberFamilies(self.k1, self.k2, dirs))
+        terms.append(VolumePenalty(self.bulk))
+        return tuple(terms)
 
-    def _fiber_terms(self, C: np.ndarray):
-        """Per family: (A (x) A, I_f, dpsi/dI_f, d2psi/dI_f2); dpsi/dI_f is zero where I_f <= 1,
-        d2psi/dI_f2 where I_f < 1 - SWITCH_ROUNDOFF (the tension side's value at the kink)."""
-        out = []
-        if not self.has_fibers:
-            return out
-        for A in self.fiber_directions():
-            AA = np.outer(A, A)
-            If = (C * AA).sum(axis=(-2, -1))
-            x = If - 1.0
-            on = x > 0.0
-            ex = np.exp(self.k2 * x**2)
-            d1 = np.where(on, self.k1 * x * ex, 0.0)
-            # the tangent takes the tension branch down to I_f = 1 (to round-off): at the kink
-            # both one-sided derivatives are valid, and the tension side makes the first Newton
-            # step from an unstretched state (I_f = 1) see the fibres it is about to stretch
-            d2 = np.where(
-                x > -SWITCH_ROUNDOFF, self.k1 * ex * (1.0 + 2.0 * self.k2 * x**2), 0.0
-            )
-            out.append((AA, If, d1, d2))
-        return out
+    @property
+    def dielectric(self) -> IdealDielectric:
+        """The electric term -eps/2 J C^-1 : (E (x) E)."""
+        return IdealDielectric(self.eps)
+
+    @property
+    def terms(self) -> tuple:
+        """Every term of the energy; W, S and 2 dS/dC are their sums."""
+        return (*self.mechanical_terms, self.dielectric)
 
     # ------------------------------------------------------------------ energy and stresses
     def energy(self, F: np.ndarray, E: np.ndarray | None = None) -> np.ndarray:
         """Strain + electric energy per reference volume W, shape (...), MPa."""
-        F, E, C, J, Ci, I1, I2 = self._state(F, E)
-        W = self.c10 * (J ** (-2 / 3) * I1 - 3) + self.c01 * (J ** (-4 / 3) * I2 - 3)
-        for _AA, If, _d1, _d2 in self._fiber_terms(C):
-            x = If - 1.0
-            W = W + np.where(x > 0, self.k1 / (2 * self.k2) * np.expm1(self.k2 * x**2), 0.0)
-        W = W + 0.5 * self.bulk * (J - 1.0) ** 2
-        W = W - 0.5 * self.eps * J * np.einsum("...i,...ij,...j->...", E, Ci, E)
-        return W
+        k = Kinematics.of(F, E)
+        return sum(t.energy(k) for t in self.terms)
 
     def pk2(self, F: np.ndarray, E: np.ndarray | None = None) -> np.ndarray:
         """Second Piola-Kirchhoff stress S = 2 dW/dC, shape (..., 3, 3), MPa."""
@@ -215,67 +172,33 @@ class FiberDE:
 
     def pk2_and_tangent(self, F: np.ndarray, E: np.ndarray | None = None, tangent: bool = True):
         """S (..., 3, 3) and 2 dS/dC (..., 3, 3, 3, 3) in one pass (None when tangent=False)."""
-        F, E, C, J, Ci, I1, I2 = self._state(F, E)
-        Jm23 = (J ** (-2 / 3))[..., None, None]
-        Jm43 = (J ** (-4 / 3))[..., None, None]
-        I1e = I1[..., None, None]
-        I2e = I2[..., None, None]
-        Je = J[..., None, None]
-        # isochoric Mooney-Rivlin: dI1b/dC = J^-2/3 (I - I1/3 C^-1),
-        #                           dI2b/dC = J^-4/3 (I1 I - C - 2/3 I2 C^-1)
-        G1 = I3 - I1e / 3 * Ci
-        G2 = I1e * I3 - C - 2 / 3 * I2e * Ci
-        S = 2 * self.c10 * Jm23 * G1 + 2 * self.c01 * Jm43 * G2
-        # volumetric penalty: K J (J - 1) C^-1
-        S = S + self.bulk * Je * (Je - 1) * Ci
-        # electric: -eps J [1/2 (E.C^-1 E) C^-1 - (C^-1 E) (x) (C^-1 E)]
-        b = (Ci @ E[..., None])[..., 0]
-        q = (E * b).sum(axis=-1)[..., None, None]
-        bb = b[..., :, None] * b[..., None, :]
-        S = S - self.eps * Je * (0.5 * q * Ci - bb)
-        fib = self._fiber_terms(C)
-        for AA, _If, d1, _d2 in fib:
-            S = S + 2 * d1[..., None, None] * AA
+        return self._stress_and_tangent(Kinematics.of(F, E), tangent)
+
+    def _stress_and_tangent(self, k: Kinematics, tangent: bool):
+        terms = self.terms if np.any(k.E) else self.mechanical_terms
+        S = sum(t.stress(k) for t in terms)
         if not tangent:
             return S, None
+        acc = TangentSum(k)
+        for t in terms:
+            t.add_tangent(k, acc)
+        return S, acc.array()
 
-        # dS/dC collected by tensor structure (one pass, few 4th-order temporaries):
-        #   dS = X (x) C^-1 + C^-1 (x) Y + s I_{C^-1} + k (I (x) I - I^sym) + c_b B + fibres,
-        # I_{C^-1} = 1/2 (Ci_ik Ci_jl + Ci_il Ci_jk), B = the symmetrised Ci (x) b (x) b term.
-        a1 = 2 * self.c10 * Jm23  # isochoric C10 part
-        k2 = 2 * self.c01 * Jm43  # isochoric C01 part
-        Ib = np.broadcast_to(I3, C.shape)
-        vol = self.bulk * Je
-        elJ = self.eps * Je
-        X = -a1 / 3 * G1 - 2 / 3 * k2 * G2 + vol * (2 * Je - 1) / 2 * Ci
-        Y = -a1 / 3 * Ib - 2 / 3 * k2 * (I1e * Ib - C)
-        sc = a1 * I1e / 3 + 2 / 3 * k2 * I2e - vol * (Je - 1)
-        electric = bool(np.any(E))
-        if electric:
-            X = X - elJ / 2 * (0.5 * q * Ci - bb)
-            Y = Y + elJ / 2 * bb
-            sc = sc + elJ * q / 2
-        # D = 2 dS/dC, built in place: each term one product pass and its additions
-        D = _outer(2 * X, Ci)
-        D += _outer(Ci, 2 * Y)
-        # s (Ci_ik Ci_jl + Ci_il Ci_jk): the second product is the first with k <-> l
-        t = (sc * Ci)[..., :, None, :, None] * Ci[..., None, :, None, :]
-        D += t
-        D += np.swapaxes(t, -1, -2)
-        if self.c01:
-            D += (2 * k2)[..., None, None] * _II_MINUS_ISYM
-        if electric:
-            # -elJ/2 (Ci_ik b_j b_l + Ci_il b_j b_k + b_i Ci_jk b_l + b_i Ci_jl b_k), doubled
-            bb = b[..., :, None] * b[..., None, :]
-            t = (-elJ * Ci)[..., :, None, :, None] * bb[..., None, :, None, :]
-            D += t
-            D += np.swapaxes(t, -1, -2)
-            t = np.swapaxes(t, -4, -3)
-            D += t
-            D += np.swapaxes(t, -1, -2)
-        for AA, _If, _d1, d2 in fib:
-            D += (4 * d2)[..., None, None, None, None] * _outer(AA, AA)
-        return S, D
+    def electric_displacement(self, F: np.ndarray, E: np.ndarray) -> np.ndarray:
+        """Nominal electric displacement D0 = -dW/dE, shape (..., 3), MPa mm/V (= mC/mm^2)."""
+        return self.dielectric.displacement(Kinematics.of(F, E))
+
+    def coupled(self, F: np.ndarray, E: np.ndarray, tangent: bool = True) -> dict:
+        """Everything the potential formulation needs at once: "S" (..., 3, 3), "D0"
+        (..., 3) and, with ``tangent``, "CC" = 2 dS/dC (..., 3, 3, 3, 3), "dS_dE"
+        (..., 3, 3, 3) and "dD0_dE" (..., 3, 3) (units as the terms')."""
+        k = Kinematics.of(F, E)
+        S, CC = self._stress_and_tangent(k, tangent)
+        el = self.dielectric
+        out = {"S": S, "D0": el.displacement(k)}
+        if tangent:
+            out.update(CC=CC, dS_dE=el.coupling(k), dD0_dE=el.permittivity(k))
+        return out
 
     def cauchy(self, F: np.ndarray, E: np.ndarray | None = None) -> np.ndarray:
         """Cauchy stress sigma = F S F^T / J (paper Eq. 29), shape (..., 3, 3), MPa."""

@@ -1,0 +1,283 @@
+"""The terms of the fibre-reinforced dielectric-elastomer energy, each with its own energy,
+stress and tangent, that ``solver.material.FiberDE`` adds up.
+
+Energy per reference volume, MPa (= N/mm^2 = mJ/mm^3), as a function of C = F^T F and the
+nominal field E (V/mm, E = -Grad phi in the reference configuration)::
+
+    MooneyRivlin     C10 (I1b - 3) + C01 (I2b - 3)                      isochoric invariants
+    FiberFamilies    sum_f k1/(2 k2) [exp(k2 (I_f - 1)^2) - 1], I_f > 1  tension only, total C
+    VolumePenalty    K/2 (J - 1)^2
+    IdealDielectric  -eps/2 J C^-1 : (E (x) E)                          the electric part
+
+Every term gives ``energy(k)`` (...,), ``stress(k)`` S = 2 dW/dC (..., 3, 3) and adds its
+tangent 2 dS/dC to a ``TangentSum``. The tangents of most terms share the structure
+2 X (x) C^-1 + 2 C^-1 (x) Y + s (C^-1_ik C^-1_jl + C^-1_il C^-1_jk): a term adds its X, Y, s
+(3x3 and scalar fields, cheap) and only terms of other shapes add a 4th-order array, so the
+sum is formed in one pass over the 81 components. ``IdealDielectric`` also gives the
+electric derivatives: the nominal electric displacement D0 = -dW/dE, the coupling dS/dE and
+the permittivity dD0/dE. ``k`` is the ``Kinematics`` of one batch of states: leading axes of
+F and E broadcast.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+SWITCH_ROUNDOFF = 1e-12
+"""Below the fibre switch I_f = 1 by less than this (round-off), the tangent already takes the
+tension branch: an unstretched fibre (a flat start, where I_f = 1 up to round-off) then
+stiffens the first Newton step. Energy and stress are unchanged (dpsi/dI_f = 0 at I_f = 1)."""
+
+I3 = np.eye(3)
+_II_MINUS_ISYM = I3[:, :, None, None] * I3[None, None, :, :] - 0.5 * (
+    I3[:, None, :, None] * I3[None, :, None, :] + I3[:, None, None, :] * I3[None, :, :, None]
+)
+"""I (x) I - I^sym, the constant 4th-order tensor of the C01 term's second derivative."""
+
+
+def outer(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """(A (x) B)_ijkl = A_ij B_kl for batches of 3x3 tensors."""
+    return A[..., :, :, None, None] * B[..., None, None, :, :]
+
+
+def inverse_symmetric(C: np.ndarray) -> np.ndarray:
+    """Inverse of a batch of symmetric 3x3 matrices by cofactors (faster than a batched LU)."""
+    c00, c01, c02 = C[..., 0, 0], C[..., 0, 1], C[..., 0, 2]
+    c11, c12, c22 = C[..., 1, 1], C[..., 1, 2], C[..., 2, 2]
+    a00 = c11 * c22 - c12 * c12
+    a01 = c02 * c12 - c01 * c22
+    a02 = c01 * c12 - c02 * c11
+    a11 = c00 * c22 - c02 * c02
+    a12 = c01 * c02 - c00 * c12
+    a22 = c00 * c11 - c01 * c01
+    det = c00 * a00 + c01 * a01 + c02 * a02
+    adj = np.stack([a00, a01, a02, a01, a11, a12, a02, a12, a22], axis=-1)
+    return (adj / det[..., None]).reshape(C.shape)
+
+
+@dataclass
+class Kinematics:
+    """What every term needs of one batch of states: F (..., 3, 3), the nominal field E
+    (..., 3) in V/mm, C = F^T F, J = det F, C^-1 and the invariants I1, I2 (...,)."""
+
+    F: np.ndarray
+    E: np.ndarray
+    C: np.ndarray
+    J: np.ndarray
+    Ci: np.ndarray
+    I1: np.ndarray
+    I2: np.ndarray
+
+    @classmethod
+    def of(cls, F: np.ndarray, E: np.ndarray | None) -> Kinematics:
+        F = np.asarray(F, dtype=float)
+        if F.shape[-2:] != (3, 3):
+            raise ValueError(f"F must have shape (..., 3, 3), got {F.shape}")
+        E = np.zeros(3) if E is None else np.asarray(E, dtype=float)
+        if E.shape[-1:] != (3,):
+            raise ValueError(f"E must have shape (..., 3), got {E.shape}")
+        shape = np.broadcast_shapes(F.shape[:-2], E.shape[:-1])
+        F = np.broadcast_to(F, shape + (3, 3))
+        E = np.broadcast_to(E, shape + (3,))
+        C = np.swapaxes(F, -1, -2) @ F
+        I1 = np.trace(C, axis1=-2, axis2=-1)
+        I2 = 0.5 * (I1**2 - (C * C).sum(axis=(-2, -1)))  # tr(C C) of the symmetric C
+        return cls(F, E, C, np.linalg.det(F), inverse_symmetric(C), I1, I2)
+
+    def expand(self, a: np.ndarray) -> np.ndarray:
+        """A (...,) field as (..., 1, 1), to scale 3x3 tensors."""
+        return a[..., None, None]
+
+
+class TangentSum:
+    """Accumulates 2 dS/dC = 2 X (x) C^-1 + 2 C^-1 (x) Y + s (C^-1_ik C^-1_jl + C^-1_il
+    C^-1_jk) + (4th-order arrays the terms add with ``add_dense``), MPa."""
+
+    def __init__(self, k: Kinematics):
+        self.k = k
+        self.X: np.ndarray | float = 0.0
+        self.Y: np.ndarray | float = 0.0
+        self.s: np.ndarray | float = 0.0
+        self._dense: list = []
+
+    def add_dense(self, add) -> None:
+        """``add(D)`` adds a 4th-order contribution into D (..., 3, 3, 3, 3) in place."""
+        self._dense.append(add)
+
+    def array(self) -> np.ndarray:
+        """The sum, (..., 3, 3, 3, 3)."""
+        Ci = self.k.Ci
+        shape = Ci.shape
+        D = outer(np.broadcast_to(2 * self.X, shape), Ci)
+        D += outer(Ci, np.broadcast_to(2 * self.Y, shape))
+        # s (Ci_ik Ci_jl + Ci_il Ci_jk): the second product is the first with k <-> l
+        sC = np.broadcast_to(self.s, shape[:-2])[..., None, None] * Ci
+        t = sC[..., :, None, :, None] * Ci[..., None, :, None, :]
+        D += t
+        D += np.swapaxes(t, -1, -2)
+        for add in self._dense:
+            add(D)
+        return D
+
+
+@dataclass(frozen=True)
+class MooneyRivlin:
+    """C10 (I1b - 3) + C01 (I2b - 3) with I1b = J^-2/3 I1, I2b = J^-4/3 I2 (MPa)."""
+
+    c10: float
+    c01: float
+
+    def energy(self, k: Kinematics) -> np.ndarray:
+        return self.c10 * (k.J ** (-2 / 3) * k.I1 - 3) + self.c01 * (k.J ** (-4 / 3) * k.I2 - 3)
+
+    def _parts(self, k: Kinematics):
+        # dI1b/dC = J^-2/3 (I - I1/3 C^-1), dI2b/dC = J^-4/3 (I1 I - C - 2/3 I2 C^-1)
+        I1e, I2e = k.expand(k.I1), k.expand(k.I2)
+        G1 = I3 - I1e / 3 * k.Ci
+        G2 = I1e * I3 - k.C - 2 / 3 * I2e * k.Ci
+        a1 = 2 * self.c10 * k.expand(k.J ** (-2 / 3))
+        a2 = 2 * self.c01 * k.expand(k.J ** (-4 / 3))
+        return G1, G2, a1, a2
+
+    def stress(self, k: Kinematics) -> np.ndarray:
+        G1, G2, a1, a2 = self._parts(k)
+        return a1 * G1 + a2 * G2
+
+    def add_tangent(self, k: Kinematics, t: TangentSum) -> None:
+        G1, G2, a1, a2 = self._parts(k)
+        I1e, I2e = k.expand(k.I1), k.expand(k.I2)
+        Ib = np.broadcast_to(I3, k.C.shape)
+        t.X = t.X - a1 / 3 * G1 - 2 / 3 * a2 * G2
+        t.Y = t.Y - a1 / 3 * Ib - 2 / 3 * a2 * (I1e * Ib - k.C)
+        t.s = t.s + (a1 * I1e / 3 + 2 / 3 * a2 * I2e)[..., 0, 0]
+        if self.c01:
+            t.add_dense(lambda D: D.__iadd__((2 * a2)[..., None, None] * _II_MINUS_ISYM))
+
+
+@dataclass(frozen=True)
+class FiberFamilies:
+    """sum over the families A_f (unit reference directions, (n, 3)) of
+    k1/(2 k2) [exp(k2 (I_f - 1)^2) - 1] where I_f = A_f . C A_f > 1 (tension only), MPa."""
+
+    k1: float
+    k2: float
+    directions: tuple[tuple[float, float, float], ...]
+
+    def _families(self, k: Kinematics):
+        """Per family: (A (x) A, I_f - 1, dpsi/dI_f, d2psi/dI_f2); dpsi/dI_f is zero where
+        I_f <= 1, d2psi/dI_f2 where I_f < 1 - SWITCH_ROUNDOFF (the tension side's value at
+        the kink: both one-sided derivatives are valid there, and the tension side makes the
+        first Newton step from an unstretched state see the fibres it is about to stretch)."""
+        out = []
+        for A in self.directions:
+            AA = np.outer(A, A)
+            x = (k.C * AA).sum(axis=(-2, -1)) - 1.0
+            ex = np.exp(self.k2 * x**2)
+            d1 = np.where(x > 0.0, self.k1 * x * ex, 0.0)
+            d2 = np.where(x > -SWITCH_ROUNDOFF, self.k1 * ex * (1.0 + 2.0 * self.k2 * x**2), 0.0)
+            out.append((AA, x, d1, d2))
+        return out
+
+    def energy(self, k: Kinematics) -> np.ndarray:
+        W = np.zeros(k.J.shape)
+        for _AA, x, _d1, _d2 in self._families(k):
+            W = W + np.where(x > 0, self.k1 / (2 * self.k2) * np.expm1(self.k2 * x**2), 0.0)
+        return W
+
+    def stress(self, k: Kinematics) -> np.ndarray:
+        S = np.zeros(k.C.shape)
+        for AA, _x, d1, _d2 in self._families(k):
+            S = S + 2 * d1[..., None, None] * AA
+        return S
+
+    def add_tangent(self, k: Kinematics, t: TangentSum) -> None:
+        for AA, _x, _d1, d2 in self._families(k):
+            t.add_dense(lambda D, AA=AA, d2=d2: D.__iadd__(
+                (4 * d2)[..., None, None, None, None] * outer(AA, AA)))  # fmt: skip
+
+
+@dataclass(frozen=True)
+class VolumePenalty:
+    """K/2 (J - 1)^2, MPa (K the bulk modulus)."""
+
+    bulk: float
+
+    def energy(self, k: Kinematics) -> np.ndarray:
+        return 0.5 * self.bulk * (k.J - 1.0) ** 2
+
+    def stress(self, k: Kinematics) -> np.ndarray:
+        Je = k.expand(k.J)
+        return self.bulk * Je * (Je - 1) * k.Ci
+
+    def add_tangent(self, k: Kinematics, t: TangentSum) -> None:
+        Je = k.expand(k.J)
+        vol = self.bulk * Je
+        t.X = t.X + vol * (2 * Je - 1) / 2 * k.Ci
+        t.s = t.s - (vol * (Je - 1))[..., 0, 0]
+
+
+@dataclass(frozen=True)
+class IdealDielectric:
+    """-eps/2 J C^-1 : (E (x) E), MPa, for the permittivity eps = eps_r eps0 (MPa mm^2/V^2)
+    and the nominal field E (V/mm). Its electric derivatives: ``displacement`` D0 = -dW/dE =
+    eps J C^-1 E (..., 3) in MPa mm/V (= mC/mm^2), ``coupling`` dS/dE (..., 3, 3, 3) and
+    ``permittivity`` dD0/dE = eps J C^-1 (..., 3, 3)."""
+
+    eps: float
+
+    @staticmethod
+    def _b(k: Kinematics):
+        b = (k.Ci @ k.E[..., None])[..., 0]  # C^-1 E
+        return b, (k.E * b).sum(axis=-1)
+
+    def energy(self, k: Kinematics) -> np.ndarray:
+        _b, q = self._b(k)
+        return -0.5 * self.eps * k.J * q
+
+    def stress(self, k: Kinematics) -> np.ndarray:
+        # -eps J [1/2 (E . C^-1 E) C^-1 - (C^-1 E) (x) (C^-1 E)]
+        b, q = self._b(k)
+        bb = b[..., :, None] * b[..., None, :]
+        return -self.eps * k.expand(k.J) * (0.5 * k.expand(q) * k.Ci - bb)
+
+    def add_tangent(self, k: Kinematics, t: TangentSum) -> None:
+        if not np.any(k.E):
+            return
+        b, q = self._b(k)
+        qe = k.expand(q)
+        bb = b[..., :, None] * b[..., None, :]
+        elJ = self.eps * k.expand(k.J)
+        t.X = t.X - elJ / 2 * (0.5 * qe * k.Ci - bb)
+        t.Y = t.Y + elJ / 2 * bb
+        t.s = t.s + (elJ * qe / 2)[..., 0, 0]
+
+        def add(D):
+            # -elJ/2 (Ci_ik b_j b_l + Ci_il b_j b_k + b_i Ci_jk b_l + b_i Ci_jl b_k), doubled
+            tt = (-elJ * k.Ci)[..., :, None, :, None] * bb[..., None, :, None, :]
+            D += tt
+            D += np.swapaxes(tt, -1, -2)
+            tt = np.swapaxes(tt, -4, -3)
+            D += tt
+            D += np.swapaxes(tt, -1, -2)
+
+        t.add_dense(add)
+
+    def displacement(self, k: Kinematics) -> np.ndarray:
+        """D0 = eps J C^-1 E, (..., 3), MPa mm/V (= mC/mm^2)."""
+        b, _q = self._b(k)
+        return self.eps * k.J[..., None] * b
+
+    def coupling(self, k: Kinematics) -> np.ndarray:
+        """dS_IJ/dE_K = -eps J [b_K C^-1_IJ - C^-1_IK b_J - b_I C^-1_JK], (..., 3, 3, 3)."""
+        b, _q = self._b(k)
+        Ci = k.Ci
+        out = b[..., None, None, :] * Ci[..., :, :, None]
+        out -= Ci[..., :, None, :] * b[..., None, :, None]
+        out -= b[..., :, None, None] * Ci[..., None, :, :]
+        return -self.eps * k.J[..., None, None, None] * out
+
+    def permittivity(self, k: Kinematics) -> np.ndarray:
+        """dD0/dE = eps J C^-1, (..., 3, 3), MPa mm^2/V^2."""
+        return self.eps * k.expand(k.J) * k.Ci
