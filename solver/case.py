@@ -150,11 +150,54 @@ class SolverSpec(_Spec):
     )
 
 
+class ElectricSpec(_Spec):
+    """How the electric field is obtained."""
+
+    model: Literal["nominal_field", "potential"] = Field(
+        "nominal_field",
+        description="'nominal_field': E0 = voltage / gap in each electroded layer (the "
+        "paper's); 'potential': the electric potential solved with the deformation "
+        "(Gauss's law, electrodes on boundary sets)",
+    )
+
+
+class ElectrodeSpec(_Spec):
+    """An electrode on a boundary set (potential model): at the applied voltage or fixed."""
+
+    set: str = Field(..., min_length=1)
+    voltage: Literal["applied"] | None = Field(
+        None, description="'applied': ramps with loading.voltage_V (or the stage voltage)"
+    )
+    voltage_V: float | None = Field(None, ge=-1e6, le=1e6, description="a fixed potential")
+
+    @model_validator(mode="after")
+    def _one_voltage(self) -> ElectrodeSpec:
+        if (self.voltage is None) == (self.voltage_V is None):
+            raise ValueError('give one of voltage = "applied" or voltage_V (e.g. 0.0: ground)')
+        return self
+
+
 class BilayerGeometry(_Spec):
     length_mm: float = Field(100.0, gt=0.0, le=10000.0)
     width_mm: float = Field(10.0, gt=0.0, le=10000.0)
     active_thickness_mm: float = Field(0.25, gt=0.0, le=1000.0)
     passive_thickness_mm: float = Field(0.25, gt=0.0, le=1000.0)
+    electrode_length_mm: float | None = Field(
+        None,
+        gt=0.0,
+        le=10000.0,
+        description="the electrodes cover the active layer from the clamp to this length "
+        "(absent: the whole strip), under both electric models",
+    )
+
+    @model_validator(mode="after")
+    def _electrode_on_the_strip(self) -> BilayerGeometry:
+        le = self.electrode_length_mm
+        if le is not None and le > self.length_mm:
+            raise ValueError(
+                f"electrode_length_mm (= {le}) must be in (0, length_mm = {self.length_mm}]"
+            )
+        return self
 
 
 class BilayerLoading(_Spec):
@@ -171,6 +214,7 @@ class BilayerCase(_Spec):
     active: ActiveMaterialSpec = ActiveMaterialSpec()
     passive: PassiveMaterialSpec = PassiveMaterialSpec()
     loading: BilayerLoading = BilayerLoading()
+    electric: ElectricSpec = ElectricSpec()
     mesh: MeshSpec | None = None
     solver: SolverSpec = SolverSpec()
 
@@ -406,6 +450,8 @@ class MeshCase(_Spec):
     point: list[PointSpec] = []
     reaction: list[ReactionSpec] = []
     loading: MeshLoading = MeshLoading()
+    electric: ElectricSpec = ElectricSpec()
+    electrode: list[ElectrodeSpec] = []
     stage: list[StageSpec] = []
     mesh: MeshOptions = MeshOptions()
     solver: SolverSpec = SolverSpec()
@@ -424,6 +470,23 @@ class MeshCase(_Spec):
                 "with [[stage]], give the voltage per stage (stage.voltage_V), not "
                 "loading.voltage_V"
             )
+        potential = self.electric.model == "potential"
+        if self.electrode and not potential:
+            raise ValueError('[[electrode]] needs electric.model = "potential"')
+        if potential:
+            gaps = sorted(k for k, r in self.regions.items() if r.electrode_gap_mm is not None)
+            if gaps:
+                raise ValueError(
+                    f"regions {gaps}: electrode_gap_mm is for the nominal-field model; under "
+                    "electric.model = 'potential' the field comes from the [[electrode]] sets"
+                )
+            if not any(e.voltage == "applied" for e in self.electrode) or all(
+                e.voltage == "applied" for e in self.electrode
+            ):
+                raise ValueError(
+                    'electric.model = "potential" needs [[electrode]] sets: one with voltage '
+                    '= "applied" and one with a fixed voltage_V (e.g. 0.0, ground)'
+                )
         return self
 
 
@@ -452,6 +515,7 @@ class FilmCase(_SingleLayerCase):
     material: VHBMaterialSpec = VHBMaterialSpec()
     prestretch: FilmPrestretch = FilmPrestretch()
     loading: FilmLoading = FilmLoading()
+    electric: ElectricSpec = ElectricSpec()
     mesh: MeshSpec | None = None
     solver: SolverSpec = SolverSpec()
 

@@ -88,7 +88,7 @@ def solve_case(
     t0 = time.perf_counter()
     case = resolve_case(case)
     setup = PROBLEMS[case.problem].build(case)
-    assembler = Assembler(setup.mesh, setup.regions, quad_order=setup.quad_order)
+    assembler = setup.assembler()
     total_reports = sum(
         s.n_reports if hasattr(s, "n_reports") else getattr(s, "expected_reports", 1)
         for s in setup.stages

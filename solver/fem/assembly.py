@@ -4,6 +4,16 @@ Vectorized over elements x quadrature points; element geometry (dN/dX, dV) and t
 pattern are computed once per mesh. The material law enters only through
 ``FiberDE.pk2_and_tangent`` (and ``energy``). Displacements ``u`` are (n_nodes, 3) in mm,
 forces in N.
+
+The potential formulation (``potential_scale_V`` given): the electric potential phi is a
+nodal unknown with the displacement's interpolation, the field is E0 = -Grad phi and the
+residual gains Gauss's law R_phi[a] = int D0 . Grad N_a dV (D0 = -dW/dE: no free charge in
+the body; on an electrode, the charge is -R_phi summed over its nodes). The unknown stored is
+psi = phi / s with s = ``potential_scale_V`` (V per mm-like unit), chosen so that the
+potential block s^2 int eps J C^-1 of the tangent is of the order of the mechanical one; its
+residual s R_phi is then in N like the forces. The coupled tangent is symmetric and
+indefinite (the energy is a maximum in phi). The flat unknowns are (n_nodes, 3)
+displacements then n_nodes potentials (``solver.fem.constraints.flat_dofs``).
 """
 
 from __future__ import annotations
@@ -36,7 +46,13 @@ class NonPositiveJacobian(ArithmeticError):
 class Assembler:
     """Internal force vector and tangent matrix of a mesh with per-region materials and fields."""
 
-    def __init__(self, mesh: Mesh, regions: dict[str, Region], quad_order: int | None = None):
+    def __init__(
+        self,
+        mesh: Mesh,
+        regions: dict[str, Region],
+        quad_order: int | None = None,
+        potential_scale_V: float | None = None,
+    ):
         self.mesh = mesh
         self.regions = regions
         elem = element_for(mesh.cell_type)
@@ -58,8 +74,13 @@ class Assembler:
             (self.dNdX * self.dV[:, :, None, None]).transpose(0, 2, 1, 3).reshape(ne_, nn_, 3 * nq_)
         )
         self.nn = elem.n_nodes
-        self.ndof = 3 * mesh.n_nodes
+        self.potential_scale = potential_scale_V
+        self.ndof = (4 if self.potential else 3) * mesh.n_nodes
         self.edof = (3 * mesh.cells[:, :, None] + np.arange(3)).reshape(len(mesh.cells), -1)
+        if self.potential:  # element dofs: (a, i) displacements, then the potentials
+            self.edof = np.hstack([self.edof, 3 * mesh.n_nodes + mesh.cells])
+            if any(np.any(r.field_V_per_mm) for r in regions.values()):
+                raise ValueError("the potential formulation takes no nominal region fields")
         covered = np.zeros(mesh.n_elements, bool)
         for name, reg in regions.items():
             if covered[reg.elements].any():
@@ -67,6 +88,34 @@ class Assembler:
             covered[reg.elements] = True
         if not covered.all():
             raise ValueError(f"{int((~covered).sum())} elements belong to no region")
+
+    @property
+    def potential(self) -> bool:
+        """True when the electric potential is an unknown (the potential formulation)."""
+        return self.potential_scale is not None
+
+    def split(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """Displacements (n_nodes, 3) mm and potentials (n_nodes,) V of a state: a flat
+        (ndof,) vector, or (n_nodes, 3) displacements alone."""
+        n = self.mesh.n_nodes
+        u = np.asarray(u)
+        if u.ndim == 2:
+            return u, None
+        disp = u[: 3 * n].reshape(n, 3)
+        if not self.potential:
+            return disp, None
+        return disp, u[3 * n :] * self.potential_scale
+
+    def nominal_field(self, phi: np.ndarray, elements: np.ndarray) -> np.ndarray:
+        """E0 = -Grad phi at the quadrature points of ``elements``: (n, nq, 3), V/mm."""
+        return -np.einsum("ea,eqaK->eqK", phi[self.mesh.cells[elements]], self.dNdX[elements])
+
+    def _field(self, reg: Region, field_scale: float, phi, els) -> np.ndarray:
+        """The nominal field at the quadrature points of ``els``: from the potential, or the
+        region's field at full load times ``field_scale``."""
+        if phi is not None:
+            return self.nominal_field(phi, els)
+        return reg.field_V_per_mm * field_scale
 
     # ------------------------------------------------------------------ kinematics
     def deformation_gradient(self, u: np.ndarray, elements: np.ndarray) -> np.ndarray:
@@ -95,28 +144,82 @@ class Assembler:
             return self._assemble(u, field_scale, tangent, forces)
 
     def _assemble(self, u: np.ndarray, field_scale: float, tangent: bool, forces: bool):
+        if self.potential:
+            return self._assemble_coupled(u, tangent, forces)
+        u, _ = self.split(u)
         ne, nn = self.mesh.n_elements, self.nn
         Re = np.empty((ne, nn, 3)) if forces else None
         Ke = np.empty((ne, 3 * nn, 3 * nn)) if tangent else None
         for _name, reg, els in self._chunks():
-            F = self.deformation_gradient(u, els)
-            J = np.linalg.det(F)
-            if not (J > 0).all():
-                raise NonPositiveJacobian(f"det F = {J.min():.3g} <= 0")
+            F = self._checked_F(u, els)
             E = reg.field_V_per_mm * field_scale
             S, CC = reg.material.pk2_and_tangent(F, E, tangent=tangent)
             G = self.G[els]
             if forces:
-                P = F @ S  # (n, nq, i, J)
-                # Re[e, a, i] = sum_(q,J) G[e, a, (q,J)] P[e, q, i, J]
-                Re[els] = G @ P.transpose(0, 1, 3, 2).reshape(len(els), -1, 3)
+                Re[els] = self._element_forces(F, S, G)
             if tangent:
                 Ke[els] = self._element_tangent(F, S, CC, self.dNdX[els], G)
         if not forces:
             return None, None, Ke
-        r = np.bincount(self.edof.ravel(), Re.ravel(), minlength=self.ndof)
-        r_abs = np.bincount(self.edof.ravel(), np.abs(Re).ravel(), minlength=self.ndof)
-        return r, r_abs, Ke
+        return (*self._sum(Re.reshape(ne, -1)), Ke)
+
+    def _checked_F(self, u: np.ndarray, els: np.ndarray) -> np.ndarray:
+        F = self.deformation_gradient(u, els)
+        J = np.linalg.det(F)
+        if not (J > 0).all():
+            raise NonPositiveJacobian(f"det F = {J.min():.3g} <= 0")
+        return F
+
+    @staticmethod
+    def _element_forces(F, S, G) -> np.ndarray:
+        """Re[e, a, i] = sum_(q,J) G[e, a, (q,J)] (F S)[e, q, i, J]: (n, nn, 3), N."""
+        P = F @ S
+        return G @ P.transpose(0, 1, 3, 2).reshape(len(F), -1, 3)
+
+    def _sum(self, Re_flat: np.ndarray):
+        """Element vectors (ne, n_edof) summed into (r, r_abs), each (ndof,)."""
+        e = self.edof.ravel()
+        r = np.bincount(e, Re_flat.ravel(), minlength=self.ndof)
+        return r, np.bincount(e, np.abs(Re_flat).ravel(), minlength=self.ndof)
+
+    def _assemble_coupled(self, u: np.ndarray, tangent: bool, forces: bool):
+        """Forces, Gauss's law and the coupled tangent of the potential formulation: element
+        vectors [(a, i) forces, a: s R_phi] and matrices [[K_uu, K_upsi], [K_upsi^T,
+        K_psipsi]] (K_psipsi = -s^2 int dN eps J C^-1 dN, negative definite)."""
+        disp, phi = self.split(u)
+        s = self.potential_scale
+        ne, nn = self.mesh.n_elements, self.nn
+        Re = np.empty((ne, 4 * nn)) if forces else None
+        Ke = np.empty((ne, 4 * nn, 4 * nn)) if tangent else None
+        m = 3 * nn
+        for _name, reg, els in self._chunks():
+            F = self._checked_F(disp, els)
+            E = self.nominal_field(phi, els)
+            out = reg.material.coupled(F, E, tangent=tangent)
+            S = out["S"]
+            G = self.G[els]  # (n, nn, (q, J))
+            dN = self.dNdX[els]
+            n, nq = dN.shape[:2]
+            if forces:
+                Re[els, :m] = self._element_forces(F, S, G).reshape(n, m)
+                Re[els, m:] = s * (G @ out["D0"].reshape(n, nq * 3, 1))[..., 0]
+            if tangent:
+                Ke[els, :m, :m] = self._element_tangent(F, S, out["CC"], dN, G)
+                # K_upsi[(a,i), b] = -s sum_q dV dN_aJ F_iI dS_IJ/dE_K dN_bK
+                B = np.einsum("eqiI,eqIJK->eqJiK", F, out["dS_dE"], optimize=True)
+                T = B.reshape(n * nq, 9, 3) @ dN.reshape(n * nq, nn, 3).transpose(0, 2, 1)
+                Kup = -s * (G @ T.reshape(n, nq * 3, 3 * nn))  # (e, a, (i, b))
+                Kup = Kup.reshape(n, nn, 3, nn).reshape(n, m, nn)
+                Ke[els, :m, m:] = Kup
+                Ke[els, m:, :m] = Kup.transpose(0, 2, 1)
+                # K_psipsi[a, b] = -s^2 sum_q dV dN_aJ (eps J C^-1)_JK dN_bK
+                T = out["dD0_dE"].reshape(n * nq, 3, 3) @ dN.reshape(n * nq, nn, 3).transpose(
+                    0, 2, 1
+                )
+                Ke[els, m:, m:] = -(s * s) * (G @ T.reshape(n, nq * 3, nn))
+        if not forces:
+            return None, None, Ke
+        return (*self._sum(Re), Ke)
 
     @staticmethod
     def _element_tangent(F, S, CC, dN, G) -> np.ndarray:
@@ -136,25 +239,45 @@ class Assembler:
     def energy(self, u: np.ndarray, field_scale: float) -> float:
         """Total stored (strain + electric) energy, N mm."""
         total = 0.0
+        u, phi = self.split(u)
         for _name, reg, els in self._chunks():
             F = self.deformation_gradient(u, els)
-            W = reg.material.energy(F, reg.field_V_per_mm * field_scale)
+            W = reg.material.energy(F, self._field(reg, field_scale, phi, els))
             total += float((W * self.dV[els]).sum())
         return total
 
     def element_fields(self, u: np.ndarray, field_scale: float) -> tuple[np.ndarray, np.ndarray]:
         """Volume averages per element of J (ne,) and Cauchy stress (ne, 3, 3) in MPa."""
+        return tuple(self.element_averages(u, field_scale)[k] for k in ("J", "cauchy_MPa"))
+
+    def element_averages(self, u: np.ndarray, field_scale: float) -> dict[str, np.ndarray]:
+        """Volume averages per element: "J" (ne,), "cauchy_MPa" (ne, 3, 3), the nominal field
+        "nominal_field_V_per_mm" (ne, 3) and displacement "nominal_displacement_C_per_mm2"
+        (ne, 3) (reference configuration)."""
         ne = self.mesh.n_elements
-        Jm = np.empty(ne)
-        sm = np.empty((ne, 3, 3))
+        out = {
+            "J": np.empty(ne),
+            "cauchy_MPa": np.empty((ne, 3, 3)),
+            "nominal_field_V_per_mm": np.empty((ne, 3)),
+            "nominal_displacement_C_per_mm2": np.empty((ne, 3)),
+        }
+        u, phi = self.split(u)
         for _name, reg, els in self._chunks():
             F = self.deformation_gradient(u, els)
-            s = reg.material.cauchy(F, reg.field_V_per_mm * field_scale)
+            E = np.broadcast_to(self._field(reg, field_scale, phi, els), F.shape[:-1])
             dV = self.dV[els]
             vol = dV.sum(axis=1)
-            Jm[els] = (np.linalg.det(F) * dV).sum(axis=1) / vol
-            sm[els] = np.einsum("eq,eqij->eij", dV, s) / vol[:, None, None]
-        return Jm, sm
+
+            def avg(a, dV=dV, vol=vol):
+                return np.einsum("eq,eq...->e...", dV, a) / vol.reshape((-1,) + (1,) * (a.ndim - 2))
+
+            out["J"][els] = avg(np.linalg.det(F))
+            out["cauchy_MPa"][els] = avg(reg.material.cauchy(F, E))
+            out["nominal_field_V_per_mm"][els] = avg(E)
+            out["nominal_displacement_C_per_mm2"][els] = 1e-3 * avg(
+                reg.material.electric_displacement(F, E)
+            )
+        return out
 
 
 

@@ -5,6 +5,12 @@ displacement component (mm) on a node set; a ``Tie`` makes every node of a set s
 unknown displacement component (further sets and components may share it too: ``also``),
 either prescribed (``displacement_mm``) or loaded by a dead force (``force_N``, total on the
 set).
+
+Components 0, 1, 2 are the displacement components; ``POTENTIAL`` (3) is the electric
+potential unknown of the potential formulation (its values are in the assembler's scaled
+units, see ``solver.fem.assembly``). The flat dof vector holds the displacements node by
+node, (u_x, u_y, u_z) of node 0, then node 1, ..., and after them the potentials, one per node
+(``flat_dofs``).
 """
 
 from __future__ import annotations
@@ -13,6 +19,17 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+
+POTENTIAL = 3
+"""The component index of the electric potential."""
+
+
+def flat_dofs(nodes, component: int, n_nodes: int) -> np.ndarray:
+    """The flat dof indices of ``component`` on ``nodes`` (a mesh of ``n_nodes`` nodes)."""
+    nodes = np.asarray(nodes)
+    if component == POTENTIAL:
+        return 3 * n_nodes + nodes
+    return 3 * nodes + component
 
 
 def constant(value) -> Callable[[float], np.ndarray | float]:
@@ -45,10 +62,10 @@ class Tie:
     """Further (nodes, component) sets sharing the same unknown (e.g. u_x on one edge and u_y
     on another: an equal-biaxial stretch); the force is then their total."""
 
-    def dofs(self) -> np.ndarray:
-        """The flat dofs that share this tie's unknown."""
+    def dofs(self, n_nodes: int) -> np.ndarray:
+        """The flat dofs that share this tie's unknown (a mesh of ``n_nodes`` nodes)."""
         sets = [(self.nodes, self.component), *self.also]
-        return np.concatenate([3 * np.asarray(n) + c for n, c in sets])
+        return np.concatenate([flat_dofs(n, c, n_nodes) for n, c in sets])
 
     def __post_init__(self):
         if (self.displacement_mm is None) == (self.force_N is None):
@@ -74,6 +91,7 @@ class DofMap:
     prescribed: list[tuple[np.ndarray, Callable[[float], np.ndarray | float]]]
     tie_columns: list[tuple[int, Callable[[float], float]]]  # (reduced index, force_N)
     nodal_forces: list[NodalForces] = field(default_factory=list)
+    n_nodes: int = 0
 
     @classmethod
     def build(
@@ -82,16 +100,20 @@ class DofMap:
         dirichlet: list[Dirichlet],
         ties: list[Tie],
         forces: list[NodalForces] | None = None,
+        n_nodes: int | None = None,
     ) -> DofMap:
+        """The reduced unknowns of ``ndof`` flat dofs (``n_nodes`` nodes; default ndof / 3,
+        a displacement-only problem)."""
+        n_nodes = ndof // 3 if n_nodes is None else n_nodes
         red = np.zeros(ndof, dtype=np.int64)  # 0 = free, -1 = prescribed, -2-k = tie k
         prescribed = []
         for bc in dirichlet:
-            dofs = 3 * np.asarray(bc.nodes) + bc.component
+            dofs = flat_dofs(bc.nodes, bc.component, n_nodes)
             red[dofs] = -1
             prescribed.append((dofs, bc.value_mm))
         forced = []
         for k, tie in enumerate(ties):
-            dofs = tie.dofs()
+            dofs = tie.dofs(n_nodes)
             if (red[dofs] == -1).any():
                 raise ValueError(f"tie {tie.name!r} overlaps a prescribed displacement")
             if tie.displacement_mm is not None:
@@ -110,7 +132,7 @@ class DofMap:
             out[dofs] = n
             tie_columns.append((n, force))
             n += 1
-        return cls(out, n, prescribed, tie_columns, list(forces or []))
+        return cls(out, n, prescribed, tie_columns, list(forces or []), n_nodes)
 
     def prescribed_values(self, u: np.ndarray, lam: float) -> None:
         """Write the prescribed displacements at load factor lam into the flat vector u."""
@@ -125,7 +147,8 @@ class DofMap:
         if self.nodal_forces:
             full = np.zeros(len(self.red))
             for nf in self.nodal_forces:
-                np.add.at(full, 3 * np.asarray(nf.nodes) + nf.component, nf.force_N(lam))
+                dofs = flat_dofs(nf.nodes, nf.component, self.n_nodes)
+                np.add.at(full, dofs, nf.force_N(lam))
             f += self.reduce(full)
         return f
 

@@ -40,13 +40,13 @@ class _PardisoSymmetric:
 
     takes_upper_triangle = True
 
-    def __init__(self):
+    def __init__(self, indefinite: bool = False):
         import pypardiso
         from pypardiso.pardiso_wrapper import PyPardisoError
 
         self._pypardiso = pypardiso
         self._error = PyPardisoError
-        self.mtype = 2
+        self.mtype = -2 if indefinite else 2
         self.solver = self._new_solver()
         self.pattern: tuple[np.ndarray, np.ndarray] | None = None
 
@@ -110,9 +110,11 @@ def available() -> list[str]:
     return names
 
 
-def make_linear_solver(name: str | None = None) -> tuple[str, Factor]:
+def make_linear_solver(name: str | None = None, indefinite: bool = False) -> tuple[str, Factor]:
     """("scipy" | "pardiso", factor). ``name`` None or "auto": $FRDE_LINEAR_SOLVER, else the fastest
-    available. Asking for "pardiso" without pypardiso installed is a ValueError."""
+    available. Asking for "pardiso" without pypardiso installed is a ValueError.
+    ``indefinite``: every matrix will be symmetric indefinite (a saddle point, the potential
+    formulation): PARDISO starts with the pivoting LDL^T (SuperLU pivots anyway)."""
     name = name or os.environ.get("FRDE_LINEAR_SOLVER", "auto")
     if name == "auto":
         name = "pardiso" if "pardiso" in available() else "scipy"
@@ -124,5 +126,5 @@ def make_linear_solver(name: str | None = None) -> tuple[str, Factor]:
                 "linear solver 'pardiso' needs pypardiso (a dependency of frde on x86-64 "
                 "Linux and Windows; elsewhere try pip install pypardiso)"
             )
-        return name, _PardisoSymmetric()
+        return name, _PardisoSymmetric(indefinite)
     raise ValueError(f"linear solver must be 'auto', 'scipy' or 'pardiso', got {name!r}")

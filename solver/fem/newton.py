@@ -81,6 +81,8 @@ class Report:
     field_scale: float
     newton_iterations: int  # since the previous report
     increments: int
+    potential_V: np.ndarray | None = None  # (n_nodes,) V, the potential formulation only
+    state: np.ndarray | None = None  # (ndof,) the flat unknowns (displacements, potentials)
 
 
 @dataclass
@@ -131,7 +133,9 @@ class _Context:
         self.assembler = assembler
         self.opt = opt
         self.should_stop = should_stop
-        self.lin_name, self.lin_factor = make_linear_solver(opt.linear_solver)
+        self.lin_name, self.lin_factor = make_linear_solver(
+            opt.linear_solver, indefinite=assembler.potential
+        )
         self.upper = bool(getattr(self.lin_factor, "takes_upper_triangle", False))
         self.ndof = assembler.ndof
         pts = assembler.mesh.points
@@ -144,7 +148,7 @@ class _Context:
         t = time.perf_counter()
         self.counts["tangent_assemblies" if tangent else "residual_assemblies"] += 1
         try:
-            return self.assembler.assemble(u_flat.reshape(-1, 3), scale, tangent, forces)
+            return self.assembler.assemble(u_flat, scale, tangent, forces)
         finally:
             self.timings["assembly_s"] += time.perf_counter() - t
 
@@ -169,11 +173,21 @@ class StageSystem:
     def __init__(self, ctx: _Context, stage: Stage):
         self.ctx, self.stage = ctx, stage
         t0 = time.perf_counter()
-        self.dm = DofMap.build(ctx.ndof, stage.dirichlet, stage.ties, stage.forces)
+        self.dm = DofMap.build(
+            ctx.ndof, stage.dirichlet, stage.ties, stage.forces, ctx.assembler.mesh.n_nodes
+        )
         self.pattern = SparsePattern(ctx.assembler.edof, self.dm.red, self.dm.n_red)
         ctx.timings["pattern_s"] += time.perf_counter() - t0
         zero = np.zeros(self.dm.n_red)
-        self.moving = bool(np.any(self.state(zero, 1.0) != self.state(zero, 0.0)))
+        n3 = 3 * ctx.assembler.mesh.n_nodes
+        changes = self.state(zero, 1.0) != self.state(zero, 0.0)
+        # moving: prescribed displacements change with lam (a prescribed potential that
+        # ramps is a load like a field: the path predictors serve it)
+        self.moving = bool(np.any(changes[:n3]))
+        # the reduced unknowns that are potentials: odd in lam where displacements are even
+        red_phi = self.dm.red[n3:]
+        self.odd = np.zeros(self.dm.n_red, bool)
+        self.odd[red_phi[red_phi >= 0]] = True
 
     # ------------------------------------------------------------------ pieces
     def state(self, q_, lam_):
@@ -391,11 +405,14 @@ class StageSystem:
         """The converged state (q_, lam_) as a ``Report`` (one residual assembly)."""
         uf = self.state(q_, lam_)
         r_full, _, _ = self.ctx.assemble(uf, self.stage.field_scale(lam_), tangent=False)
+        disp, phi = self.ctx.assembler.split(uf)
         return Report(
             stage=self.stage.name,
             lam=lam_,
             values=self.stage.values(lam_),
-            u=uf.reshape(-1, 3).copy(),
+            u=disp.copy(),
+            potential_V=None if phi is None else phi.copy(),
+            state=uf.copy(),
             internal_force=r_full,
             field_scale=self.stage.field_scale(lam_),
             newton_iterations=newton_iterations,
@@ -445,6 +462,17 @@ def _solve(
         if out.message and out.stop:  # arc length ended the path before lam = 1
             return ctx.result("completed", out.message, reports, limit_points)
     return ctx.result("completed", "", reports, limit_points)
+
+
+def _even_odd_predictor(pts: list[tuple[float, np.ndarray]], lam: float, odd: np.ndarray):
+    """Extrapolate a path whose displacements are even in lam (they depend on lam**2) and whose
+    potentials (``odd``, a mask of the unknowns) are odd: the even part in lam**2, the odd
+    part as lam times an even function (q / lam over the points with lam > 0)."""
+    q = extrapolate([(lv**2, qv) for lv, qv in pts], lam**2)
+    if odd.any():
+        pos = [(lv**2, qv[odd] / lv) for lv, qv in pts if lv > 0]
+        q[odd] = lam * extrapolate(pos, lam**2)
+    return q
 
 
 @dataclass
@@ -497,7 +525,7 @@ def _adaptive(
             elif len(path) > 1:
                 pts = path[-opt.predictor_points :]
                 if stage.even_in_lam:
-                    q_pred = extrapolate([(lv**2, qv) for lv, qv in pts], lam_try**2)
+                    q_pred = _even_odd_predictor(pts, lam_try, system.odd)
                 else:
                     q_pred = extrapolate(pts, lam_try)
             else:

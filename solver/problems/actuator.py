@@ -22,11 +22,11 @@ import numpy as np
 
 from solver.fem.assembly import Region
 from solver.fem.boundary import BoundarySet, nodal_weights
-from solver.fem.constraints import Dirichlet, NodalForces, constant, ramp
+from solver.fem.constraints import POTENTIAL, Dirichlet, NodalForces, constant, ramp
 from solver.fem.elements import element_for
 from solver.fem.mesh import Mesh
 from solver.fem.newton import NewtonOptions, Report, Stage
-from solver.problems.common import ProblemSetup, reaction
+from solver.problems.common import ProblemSetup, charge_C, reaction
 
 AXES = "xyz"
 
@@ -70,6 +70,21 @@ class ReactionOutput:
 
 
 @dataclass
+class Electrode:
+    """An electrode of the potential formulation on a boundary set (an outer or an internal
+    surface): at the applied voltage (``voltage_V`` None: it ramps with the load) or at a
+    fixed potential ``voltage_V`` (0: ground)."""
+
+    set: str
+    voltage_V: float | None = None
+    where: str = ""
+
+    @property
+    def applied(self) -> bool:
+        return self.voltage_V is None
+
+
+@dataclass
 class StagePlan:
     """One stage: its own supports (beside the actuator's, which hold throughout) and the
     voltage at its end; values ramp from where the previous stage left them."""
@@ -104,6 +119,15 @@ class Actuator:
     points, reactions) it may use, e.g. a gauge stretch between two node planes."""
     """Regions' ``field_V_per_mm`` are per ``voltage_V`` (their field at that voltage);
     with stages, ``voltage_V`` is that reference and each stage scales it."""
+    charge_factor: float = 1.0  # undoes a symmetry for the charge (2 for a half model)
+    electrodes: list[Electrode] = field(default_factory=list)
+    """The potential formulation's electrodes; empty: the nominal-field model (regions'
+    fields)."""
+
+    @property
+    def potential(self) -> bool:
+        """True under the potential formulation (the case has electrodes)."""
+        return bool(self.electrodes)
 
 
 # --- points ------------------------------------------------------------------------------
@@ -188,7 +212,45 @@ def _conditions(a: Actuator, supports: list[Support], before: dict, ramped: bool
     return bcs, forces, moving, after
 
 
-def _staged(a: Actuator) -> list[Stage]:
+def potential_scale_V(regions: dict[str, Region]) -> float:
+    """The potential unknown's scale s (V per unit, phi = s psi): sqrt(mu / eps) of the
+    stiffest, most permittive materials, so that the potential block of the tangent
+    (s^2 eps) is of the order of the mechanical one (mu)."""
+    mu = max(r.material.shear_modulus for r in regions.values())
+    eps = max(r.material.eps for r in regions.values())
+    return float(np.sqrt(mu / eps))
+
+
+def _electrode_sets(a: Actuator) -> list[tuple[Electrode, np.ndarray]]:
+    """The electrodes with their nodes; errors for a missing set, no applied or no fixed
+    electrode, and electrodes at different potentials that share nodes."""
+    out = [(e, _set(a, e.set, e.where or f"electrode on {e.set!r}").nodes) for e in a.electrodes]
+    if not any(e.applied for e, _ in out) or all(e.applied for e, _ in out):
+        raise ActuatorError(
+            f"{a.source}: the potential model needs an electrode at the applied voltage "
+            "(voltage = \"applied\") and one at a fixed potential (voltage_V, e.g. 0.0 = ground)"
+        )
+    for i, (e1, n1) in enumerate(out):
+        for e2, n2 in out[i + 1 :]:
+            if e1.voltage_V != e2.voltage_V and np.intersect1d(n1, n2).size:
+                raise ActuatorError(
+                    f"{a.source}: electrodes on {e1.set!r} and {e2.set!r} are at different "
+                    "potentials but share nodes (a short circuit)"
+                )
+    return out
+
+
+def _electrode_conditions(a: Actuator, scale: float, v0: float, v1: float) -> list[Dirichlet]:
+    """The electrodes' prescribed potentials (scaled by ``scale``): the applied ones ramp
+    from v0 to v1 (V), the others hold their voltage_V."""
+    bcs = []
+    for e, nodes in _electrode_sets(a):
+        value = ramp(v0 / scale, v1 / scale) if e.applied else constant(e.voltage_V / scale)
+        bcs.append(Dirichlet(nodes, POTENTIAL, value, f"electrode {e.set}"))
+    return bcs
+
+
+def _staged(a: Actuator, scale: float | None = None) -> list[Stage]:
     """The stages of a staged actuator: the actuator's supports in each (ramped in the first,
     held after), each stage's own ramped from the previous stage's values."""
     vref = a.voltage_V if a.voltage_V > 0 else 1.0
@@ -204,6 +266,8 @@ def _staged(a: Actuator) -> list[Stage]:
                 "free to move"
             )
         v0, v1 = v_prev, plan.voltage_V
+        if scale is not None:
+            bcs = bcs + _electrode_conditions(a, scale, v0, v1)
 
         def voltage(lam: float, v0=v0, v1=v1) -> float:
             return v0 + lam * (v1 - v0)
@@ -214,7 +278,8 @@ def _staged(a: Actuator) -> list[Stage]:
         stages.append(Stage(
             name=plan.name, n_reports=plan.increments, dirichlet=base_bcs + bcs,
             forces=base_forces + forces,
-            field_scale=lambda lam, voltage=voltage: voltage(lam) / vref, values=values,
+            field_scale=(lambda lam: 0.0) if scale is not None
+            else (lambda lam, voltage=voltage: voltage(lam) / vref), values=values,
             # a stage that only raises the voltage from zero: the response is even in lam
             even_in_lam=v0 == 0.0 and v1 > 0 and not (moving or (k == 0 and base_moving)),
         ))  # fmt: skip
@@ -225,8 +290,17 @@ def _staged(a: Actuator) -> list[Stage]:
 def build(a: Actuator) -> ProblemSetup:
     """The FE problem of an actuator description."""
     mesh = a.mesh
+    scale = potential_scale_V(a.regions) if a.potential else None
+    applied = np.zeros(0, np.int64)
+    if a.potential:
+        if any(np.any(r.field_V_per_mm) for r in a.regions.values()):
+            raise ActuatorError(
+                f"{a.source}: under the potential model the field comes from the electrodes; "
+                "regions take no electrode_gap_mm"
+            )
+        applied = np.unique(np.concatenate([n for e, n in _electrode_sets(a) if e.applied]))
     if a.stages:
-        stages = _staged(a)
+        stages = _staged(a, scale)
     else:
         bcs, forces, moving, _ = _conditions(a, a.supports, {}, ramped=True)
         if not bcs:
@@ -246,7 +320,12 @@ def build(a: Actuator) -> ProblemSetup:
         points.append((p, mesh.cells[e], N))
     reactions = [(r, _set(a, r.set, f"reaction {r.key!r}").nodes) for r in a.reactions]
     V = a.voltage_V
-    electric = V > 0 and any(np.any(r.field_V_per_mm != 0) for r in a.regions.values())
+    if a.potential:
+        electric = V > 0
+        if not a.stages:
+            bcs = bcs + _electrode_conditions(a, scale, 0.0, V)
+    else:
+        electric = V > 0 and any(np.any(r.field_V_per_mm != 0) for r in a.regions.values())
 
     def values(lam: float) -> dict:
         return {"voltage_V": lam * V} if V > 0 or a.report_voltage else {"load_factor": lam}
@@ -257,7 +336,7 @@ def build(a: Actuator) -> ProblemSetup:
             n_reports=a.increments,
             dirichlet=bcs,
             forces=forces,
-            field_scale=(lambda lam: lam) if electric else (lambda lam: 0.0),
+            field_scale=(lambda lam: lam) if electric and not a.potential else (lambda lam: 0.0),
             values=values,
             # only the field moves, and it enters squared: predictors extrapolate in lam**2
             even_in_lam=(electric or a.report_voltage) and not moving,
@@ -271,8 +350,24 @@ def build(a: Actuator) -> ProblemSetup:
         for r, nodes in reactions:
             f = r.factor * reaction(rep, nodes, r.component)
             out[r.key] = abs(f) if r.magnitude else f
+        if a.potential:
+            q = a.charge_factor * charge_C(rep, applied, scale)
+            out["charge_C"] = q
+            v = out.get("voltage_V", 0.0)
+            out["capacitance_F"] = q / v if v else None
         return a.derived(rep, out) if a.derived is not None else out
 
+    prov = dict(a.provenance)
+    if a.potential:
+        prov["electric"] = {
+            "model": "potential",
+            "electrodes": [
+                {"set": e.set, "voltage": "applied" if e.applied else e.voltage_V}
+                for e in a.electrodes
+            ],
+            "potential_scale_V": scale,
+        }
     return ProblemSetup(
-        mesh, a.regions, stages, a.options, step_values, a.provenance, quad_order=a.quad_order
-    )
+        mesh, a.regions, stages, a.options, step_values, prov, quad_order=a.quad_order,
+        potential_scale_V=scale,
+    )  # fmt: skip

@@ -20,7 +20,7 @@ from solver.fem.assembly import Assembler, Region
 from solver.fem.constraints import Dirichlet, Tie, constant, ramp
 from solver.fem.newton import Report, Stage
 from solver.material import preset
-from solver.problems.common import box_mesh
+from solver.problems.common import box_mesh, reaction
 
 
 @dataclass
@@ -53,7 +53,7 @@ class Arch:
     def crown_state(self, rep: Report) -> tuple[float, float]:
         """(crown displacement along Z, mm; total Z force on the crown line, N)."""
         uz = float(rep.u[self.crown[0], 2])
-        fz = float(rep.internal_force.reshape(-1, 3)[self.crown, 2].sum())
+        fz = reaction(rep, self.crown, 2)
         return uz, fz
 
 

@@ -1,9 +1,14 @@
 """Bilayer bending actuator (B3 in docs/benchmarks.md, paper Sec. 5).
 
 Passive layer 0 <= Z <= t_p, active (electroded) layer t_p <= Z <= t_p + t_a, both L x W.
-The face X = 0 is clamped; the nominal field E = (0, 0, V / t_a) acts in the active layer and
-ramps with the voltage. A preset of the general actuator description
-(``solver.problems.actuator``): it makes the mesh, sets and outputs from its numbers.
+The face X = 0 is clamped. The electrodes are the active layer's top face and the interface,
+from the clamp to ``electrode_length_mm`` (default: the whole length; the mesh then has a
+node plane at the electrode edge and is graded towards it from both sides). Under the
+nominal-field model (default) the field E = (0, 0, V / t_a) acts in the electroded part of
+the active layer and ramps with the voltage; under the potential model the top electrode is
+at the voltage, the interface grounded, and both layers are dielectrics. A preset of the
+general actuator description (``solver.problems.actuator``): it makes the mesh, sets and
+outputs from its numbers.
 ``tip = "free"`` reports the displacement of (L, W/2, t_p);
 ``tip = "blocked"`` holds u_z = 0 on the face X = L and reports the magnitude of its total Z
 reaction. A +-theta fibre pair is mirror-symmetric about Y = W/2, so with an even number of
@@ -20,7 +25,7 @@ from solver.fem.assembly import Region
 from solver.fem.boundary import BoundarySet
 from solver.fem.mesh import graded_coordinates
 from solver.problems import actuator
-from solver.problems.actuator import Actuator, PointOutput, ReactionOutput, Support
+from solver.problems.actuator import Actuator, Electrode, PointOutput, ReactionOutput, Support
 from solver.problems.common import ProblemSetup, box_mesh, newton_options
 
 DEFAULT_INTEGRATION = "reduced"  # hex20 Gauss rule when a case does not say (docs/elements.md)
@@ -92,6 +97,8 @@ def build(case: BilayerCase, symmetric: bool | None = None) -> ProblemSetup:
     # across the width: cosine-graded towards the free edges Y = 0 and Y = W; the half model
     # keeps the half 0 <= Y <= W/2 of the full-width spacing
     y_edges = graded_coordinates(W, ms.elements_width, ms.grading_width)[: ny + 1]
+    Le = g.electrode_length_mm if g.electrode_length_mm is not None else L
+    partial = Le < L * (1 - 1e-12)
     mesh = box_mesh(
         L,
         width,
@@ -102,17 +109,29 @@ def build(case: BilayerCase, symmetric: bool | None = None) -> ProblemSetup:
         ms.grading,
         y_edges=y_edges,
         grading_thickness=ms.grading_thickness,
+        x_edges=x_edges(L, Le, ms.elements_length, ms.grading) if partial else None,
     )
     active, passive = case.active.build(), case.passive.build()
-    field = np.array([0.0, 0.0, ld.voltage_V / ta])
-    regions = {
-        "passive": Region(mesh.regions["passive"], passive, np.zeros(3)),
-        "active": Region(mesh.regions["active"], active, field),
-    }
+    potential = case.electric.model == "potential"
+    field = np.zeros(3) if potential else np.array([0.0, 0.0, ld.voltage_V / ta])
+    regions = {"passive": Region(mesh.regions["passive"], passive, np.zeros(3))}
+    act = mesh.regions["active"]
+    if partial:  # the active layer beyond the electrodes: no field (nominal model)
+        xc = mesh.points[mesh.cells[act]].mean(axis=1)[:, 0]
+        regions["active"] = Region(act[xc < Le], active, field)
+        regions["active_bare"] = Region(act[xc >= Le], active, np.zeros(3))
+    else:
+        regions["active"] = Region(act, active, field)
     sets = {
         "clamp": BoundarySet(mesh.nodes_where(lambda x, y, z: np.isclose(x, 0.0))),
         "tip_face": BoundarySet(mesh.nodes_where(lambda x, y, z: np.isclose(x, L))),
     }
+    electrodes = []
+    if potential:
+        on = mesh.points[:, 0] <= Le * (1 + 1e-12)
+        for name, z0 in (("top_electrode", tp + ta), ("interface_electrode", tp)):
+            sets[name] = BoundarySet(np.flatnonzero(on & np.isclose(mesh.points[:, 2], z0)))
+        electrodes = [Electrode("top_electrode"), Electrode("interface_electrode", 0.0)]
     supports = [Support("clamp", fix=(0, 1, 2))]
     if symmetric:
         sets["symmetry"] = BoundarySet(mesh.nodes_where(lambda x, y, z: np.isclose(y, W / 2)))
@@ -128,6 +147,7 @@ def build(case: BilayerCase, symmetric: bool | None = None) -> ProblemSetup:
             ReactionOutput("clamp_force_z_N", "clamp", 2, factor),
         ]
     prov = {
+        "electric": {"model": case.electric.model, "electrode_length_mm": Le},
         "symmetry": "half model 0 <= Y <= W/2 with u_y = 0 on Y = W/2 (exact for a +-theta pair)"
         if symmetric
         else "full width",
@@ -146,5 +166,18 @@ def build(case: BilayerCase, symmetric: bool | None = None) -> ProblemSetup:
             source="the bilayer",
             stage_name="voltage",
             report_voltage=True,
+            electrodes=electrodes,
+            charge_factor=factor,
         )
     )  # fmt: skip
+
+
+def x_edges(length: float, electrode: float, n: int, grading: float) -> np.ndarray:
+    """Element boundaries along X (mm) with a node plane at the electrode edge: the counts
+    of the two parts in proportion to their lengths (at least 2 each), each part graded
+    towards both its ends by ``grading``."""
+    n1 = min(max(2, round(n * electrode / length)), max(n - 2, 2))
+    n2 = max(2, n - n1)
+    a = graded_coordinates(electrode, n1, grading)
+    b = electrode + graded_coordinates(length - electrode, n2, grading)
+    return np.concatenate([a, b[1:]])

@@ -14,6 +14,11 @@ is E0 / stretch_thickness), on the whole film. With ``prestretch.biaxial`` > 1 a
 "prestretch" drives the shared edge displacement to (biaxial - 1) a without a field and
 records its force; the stage "voltage" holds that force as a dead load and ramps the voltage.
 
+Under ``electric.model = "potential"`` the potential is solved instead: the face Z = T is
+the electrode at the voltage, Z = 0 the grounded one (both held at 0 V in the pre-stretch
+stage), and steps also carry the charge ``charge_C`` on the top electrode of the modelled
+patch (reference area a x a = 1 mm^2) and ``capacitance_F`` = charge / voltage.
+
 Steps carry ``voltage_V``, ``field_V_per_mm`` (nominal, V / T), ``true_field_V_per_mm``
 (V / (stretch_thickness T)), ``stretch_in_plane`` and ``stretch_thickness``.
 """
@@ -24,9 +29,10 @@ import numpy as np
 
 from solver.case import FilmCase, MeshSpec
 from solver.fem.assembly import Region
-from solver.fem.constraints import Dirichlet, Tie, constant, ramp
+from solver.fem.constraints import POTENTIAL, Dirichlet, Tie, constant, ramp
 from solver.fem.newton import Report, Stage
-from solver.problems.common import ProblemSetup, box_mesh, newton_options, reaction
+from solver.problems.actuator import potential_scale_V
+from solver.problems.common import ProblemSetup, box_mesh, charge_C, newton_options, reaction
 
 DEFAULT_INTEGRATION = "full"
 DEFAULT_MESH = MeshSpec(
@@ -54,7 +60,10 @@ def build(case: FilmCase) -> ProblemSetup:
         ms.grading,
     )
     mat = case.material.build()
-    regions = {"film": Region(mesh.regions["film"], mat, np.array([0.0, 0.0, ld.voltage_V / T]))}
+    potential = case.electric.model == "potential"
+    field = np.zeros(3) if potential else np.array([0.0, 0.0, ld.voltage_V / T])
+    regions = {"film": Region(mesh.regions["film"], mat, field)}
+    scale = potential_scale_V(regions) if potential else None
     P = mesh.points
     mirrors = [
         Dirichlet(mesh.nodes_where(lambda x, y, z, c=c: np.isclose(P[:, c], 0.0)), c, constant(0.0))
@@ -65,7 +74,17 @@ def build(case: FilmCase) -> ProblemSetup:
     edge_y = mesh.nodes_where(lambda x, y, z: np.isclose(y, a))
     corner = mesh.node_at((a, a, T))
     top = mesh.nodes_where(lambda x, y, z: np.isclose(z, T))
+    bottom = mesh.nodes_where(lambda x, y, z: np.isclose(z, 0.0))
     also = [(edge_y, 1)]
+
+    def electrodes(v_top) -> list[Dirichlet]:
+        """Under the potential model: top at v_top (lam -> scaled potential), bottom at 0."""
+        if not potential:
+            return []
+        return [
+            Dirichlet(top, POTENTIAL, v_top, "top electrode"),
+            Dirichlet(bottom, POTENTIAL, constant(0.0), "bottom electrode"),
+        ]
 
     def in_plane_force(rep: Report) -> float:
         """The total in-plane force on the shared unknown, N (X and Y edges)."""
@@ -77,7 +96,7 @@ def build(case: FilmCase) -> ProblemSetup:
             Stage(
                 name="prestretch",
                 n_reports=PRESTRETCH_REPORTS,
-                dirichlet=mirrors,
+                dirichlet=mirrors + electrodes(constant(0.0)),
                 ties=[Tie(edge_x, 0, ramp(0.0, (ps.biaxial - 1.0) * a), name="edges", also=also)],
                 values=lambda lam: {"voltage_V": 0.0},
             )
@@ -88,9 +107,9 @@ def build(case: FilmCase) -> ProblemSetup:
         return Stage(
             name="voltage",
             n_reports=ld.increments,
-            dirichlet=mirrors,
+            dirichlet=mirrors + electrodes(ramp(0.0, ld.voltage_V / (scale or 1.0))),
             ties=[Tie(edge_x, 0, force_N=constant(f), name="dead load", also=also)],
-            field_scale=lambda lam: lam,
+            field_scale=(lambda lam: 0.0) if potential else (lambda lam: lam),
             values=lambda lam: {"voltage_V": lam * ld.voltage_V},
             even_in_lam=True,
         )
@@ -103,19 +122,25 @@ def build(case: FilmCase) -> ProblemSetup:
             return None
         lt = 1.0 + float(rep.u[top, 2].mean()) / T
         V = float(rep.values["voltage_V"])
-        return {
+        out = {
             "voltage_V": V,
             "field_V_per_mm": V / T,
             "true_field_V_per_mm": V / (lt * T),
             "stretch_in_plane": 1.0 + float(rep.u[corner, 0]) / a,
             "stretch_thickness": lt,
         }
+        if potential:
+            q = charge_C(rep, top, scale)
+            out.update(charge_C=q, capacitance_F=q / V if V else None)
+        return out
 
     prov = {
         "symmetry": f"homogeneous square patch {a:g} mm with mirror planes X, Y, Z = 0; "
         "edges X = a and Y = a share one displacement (equal-biaxial)",
         "mesh": ms.model_dump(),
-        "field": "nominal E0 = V / thickness_mm through the thickness",
+        "field": "the potential, electrodes on Z = T (voltage) and Z = 0 (ground)"
+        if potential
+        else "nominal E0 = V / thickness_mm through the thickness",
     }
     return ProblemSetup(
         mesh,
@@ -125,4 +150,5 @@ def build(case: FilmCase) -> ProblemSetup:
         step_values,
         prov,
         quad_order=ms.quadrature_order(DEFAULT_INTEGRATION),
+        potential_scale_V=scale,
     )

@@ -1,8 +1,9 @@
 """Any actuator from a mesh file (``problem = "mesh"``): regions, boundary sets, outputs.
 
 The mesh's volume groups are the regions (each given its material, fibre frame and, under the
-nominal-field model, its field), its surface groups (or node sets) the boundary sets. One
-stage ramps everything with the load factor lam in [0, 1]: the voltage (the nominal field
+nominal-field model, its field; under the potential model every region is a dielectric and
+the ``[[electrode]]`` sets carry the voltage), its surface groups (or node sets) the boundary
+sets. One stage ramps everything with the load factor lam in [0, 1]: the voltage (the nominal field
 ``voltage / electrode_gap_mm`` along ``field_direction`` in each electroded region), the
 prescribed displacements and the dead forces. Each reported step carries the displacement of
 every ``[[point]]`` (interpolated in the element that holds it) and the signed total reaction
@@ -27,6 +28,7 @@ from solver.problems import actuator
 from solver.problems.actuator import (
     Actuator,
     ActuatorError,
+    Electrode,
     PointOutput,
     ReactionOutput,
     StagePlan,
@@ -227,6 +229,10 @@ def build(case: MeshCase, mesh_data: ActuatorMesh | None = None) -> ProblemSetup
         StagePlan(s.name, s.increments, s.voltage_V, supports_of(s.boundary, f"stage.{s.name}"))
         for s in case.stage
     ]
+    electrodes = [
+        Electrode(e.set, None if e.voltage == "applied" else e.voltage_V, f"electrode[{i}]")
+        for i, e in enumerate(case.electrode)
+    ]
     points = [PointOutput(p.name, tuple(p.at_mm)) for p in case.point]
     reactions = [ReactionOutput(f"{r.name}_N", r.set, AXES[r.component]) for r in case.reaction]
     prov = {
@@ -241,5 +247,6 @@ def build(case: MeshCase, mesh_data: ActuatorMesh | None = None) -> ProblemSetup
         quad = 2 if rule == "reduced" else element_for(mesh.cell_type).quad_order
     return actuator.build(
         Actuator(mesh, sets, regions, supports, points, reactions, V, case.loading.increments,
-                 newton_options(case.solver), quad, prov, source=fname, stages=stages)
+                 newton_options(case.solver), quad, prov, source=fname, stages=stages,
+                 electrodes=electrodes)
     )  # fmt: skip
