@@ -490,7 +490,6 @@ class MeshCase(_Spec):
         return self
 
 
-
 class FilmGeometry(_Spec):
     thickness_mm: float = Field(0.5, gt=0.0, le=1000.0)
 

@@ -176,10 +176,18 @@ def _write_fields(path: Path, assembler: Assembler, kept, history, result) -> No
 
     mesh = assembler.mesh
     n = len(kept)
-    J = np.zeros((n, mesh.n_elements))
-    sig = np.zeros((n, mesh.n_elements, 3, 3))
-    for i, (rep, _row) in enumerate(kept):
-        J[i], sig[i] = assembler.element_fields(rep.u, rep.field_scale)
+    per_step = [
+        assembler.element_averages(rep.state if rep.state is not None else rep.u, rep.field_scale)
+        for rep, _row in kept
+    ]
+    names = ["J", "cauchy_MPa", "nominal_field_V_per_mm", "nominal_displacement_C_per_mm2"]
+    fields = {k: np.array([p[k] for p in per_step]) for k in names}
+    if not assembler.potential and not any(rep.field_scale for rep, _ in kept):
+        for k in names[2:]:  # a mechanical case: no electric fields
+            del fields[k]
+    nodal = {}
+    if assembler.potential:
+        nodal["potential_V"] = np.array([rep.potential_V for rep, _ in kept])
     keys = sorted({k for _, row in kept for k, v in row.items() if isinstance(v, int | float)})
     step_values = {k: np.array([float(row.get(k, np.nan)) for _, row in kept]) for k in keys}
     step_values["load_factor"] = np.array([rep.lam for rep, _ in kept])
@@ -188,7 +196,8 @@ def _write_fields(path: Path, assembler: Assembler, kept, history, result) -> No
         mesh,
         displacement_mm=np.array([rep.u for rep, _ in kept]).reshape(n, mesh.n_nodes, 3),
         step_values=step_values,
-        element_fields={"J": J, "cauchy_MPa": sig},
+        element_fields=fields,
+        node_fields=nodal,
         attrs={
             "case": result["case"],
             "provenance": result["provenance"],

@@ -280,8 +280,6 @@ class Assembler:
         return out
 
 
-
-
 class SparsePattern:
     """Maps element-matrix entries to a CSR matrix over reduced unknowns, computed once.
 

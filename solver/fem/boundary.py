@@ -31,6 +31,7 @@ def _face_polys(cell_type: str, x, y):
     if cell_type == "quad":
         return [(1 + a[i] * x) * (1 + b[i] * y) / 4 for i in range(4)]
     if cell_type == "quad9":
+
         def l1(t, n):
             return t * (t - 1) / 2 if n == -1 else (1 - t * t if n == 0 else t * (t + 1) / 2)
 

@@ -11,7 +11,9 @@ Layout of ``<name>.h5`` (format ``frde-results``, version ``FORMAT_VERSION``)::
                              the region name in sorted order (attr names, JSON), 0 = none
     /steps/<name>            (n_steps,) one value per reported step (load_factor, voltage_V, ...)
     /fields/displacement_mm  (n_steps, n_nodes, 3) float64, mm
-    /fields/<name>           (n_steps, n_elem, ...) element fields (J, cauchy_MPa, ...)
+    /fields/<name>           (n_steps, n_elem, ...) element fields (J, cauchy_MPa, ...), or
+                             (n_steps, n_nodes, ...) nodal fields (attr center = "node":
+                             potential_V)
     /newton/<column>         (n_rows,) one column per key of the Newton-history dicts; attr
                              "columns" on /newton gives their order (JSON)
     /xdmf/step_<k>/<name>    virtual datasets: views of step k of each /fields array, so the
@@ -73,7 +75,7 @@ def _numpy_to_json(obj: Any) -> Any:
     raise TypeError(f"{type(obj).__name__} is not JSON-serializable")
 
 
-def _validate(mesh: Mesh, displacement_mm, step_values, element_fields, attrs):
+def _validate(mesh: Mesh, displacement_mm, step_values, element_fields, attrs, node_fields=None):
     if mesh.cell_type not in XDMF_TOPOLOGY:
         raise ValueError(
             f"unsupported cell type {mesh.cell_type!r}; supported: {', '.join(XDMF_TOPOLOGY)}"
@@ -103,6 +105,18 @@ def _validate(mesh: Mesh, displacement_mm, step_values, element_fields, attrs):
                 f"n_elem={mesh.n_elements}, ...), got {v.shape}"
             )
         fields[name] = v
+    nodal = {}
+    for name, v in (node_fields or {}).items():
+        _check_name("node field", name)
+        if name == "displacement_mm" or name in fields:
+            raise ValueError(f"node field name {name!r} is taken")
+        v = np.asarray(v)
+        if v.ndim < 2 or v.shape[:2] != (n_steps, mesh.n_nodes):
+            raise ValueError(
+                f"node field {name!r} must have shape (n_steps={n_steps}, "
+                f"n_nodes={mesh.n_nodes}, ...), got {v.shape}"
+            )
+        nodal[name] = v
     for name in mesh.regions:
         _check_name("region", name)
     encoded = {}
@@ -116,7 +130,7 @@ def _validate(mesh: Mesh, displacement_mm, step_values, element_fields, attrs):
             encoded[key] = json.dumps(value, default=_numpy_to_json)
         except TypeError as e:
             raise ValueError(f"attr {key!r} is not JSON-serializable: {e}") from e
-    return u, steps, fields, encoded
+    return u, steps, fields, encoded, nodal
 
 
 def _newton_columns(history: Sequence[Mapping[str, Any]]) -> dict[str, np.ndarray]:
@@ -144,7 +158,7 @@ def _newton_columns(history: Sequence[Mapping[str, Any]]) -> dict[str, np.ndarra
     return columns
 
 
-def _write_hdf5(f: h5py.File, mesh: Mesh, u, steps, fields, attrs, newton) -> None:
+def _write_hdf5(f: h5py.File, mesh: Mesh, u, steps, fields, attrs, newton, nodal) -> None:
     f.attrs["frde_format"] = FORMAT
     f.attrs["frde_format_version"] = FORMAT_VERSION
     for key, value in attrs.items():
@@ -167,8 +181,11 @@ def _write_hdf5(f: h5py.File, mesh: Mesh, u, steps, fields, attrs, newton) -> No
     fl.create_dataset("displacement_mm", data=u)
     for name, v in fields.items():
         fl.create_dataset(name, data=v)
+    for name, v in nodal.items():
+        fl.create_dataset(name, data=v)
+        fl[name].attrs["center"] = "node"
     _write_newton(f.create_group("newton"), newton)
-    _write_step_views(f, {"displacement_mm": u, **fields})
+    _write_step_views(f, {"displacement_mm": u, **fields, **nodal})
 
 
 def _write_newton(g: h5py.Group, columns: dict[str, np.ndarray]) -> None:
@@ -201,7 +218,9 @@ def _xdmf_data_item(parent: ET.Element, h5name: str, h5path: str, shape, dtype) 
     ).text = f"{h5name}:{h5path}"
 
 
-def _xdmf_tree(h5name: str, mesh: Mesh, u, fields, times, region_ids: bool) -> ET.ElementTree:
+def _xdmf_tree(
+    h5name: str, mesh: Mesh, u, fields, times, region_ids: bool, nodal=None
+) -> ET.ElementTree:
     root = ET.Element("Xdmf", Version="3.0")
     domain = ET.SubElement(root, "Domain")
     coll = ET.SubElement(
@@ -224,11 +243,13 @@ def _xdmf_tree(h5name: str, mesh: Mesh, u, fields, times, region_ids: bool) -> E
             grid, "Attribute", Name="displacement_mm", AttributeType="Vector", Center="Node"
         )
         _xdmf_data_item(att, h5name, f"/xdmf/step_{k}/displacement_mm", u.shape[1:], u.dtype)
-        for name, v in fields.items():
+        centred = [(n, v, "Cell") for n, v in fields.items()]
+        centred += [(n, v, "Node") for n, v in (nodal or {}).items()]
+        for name, v, center in centred:
             kind = _XDMF_ATTRIBUTE.get(v.shape[2:])
             if kind is None or v.dtype.kind not in "fiu":
                 continue
-            att = ET.SubElement(grid, "Attribute", Name=name, AttributeType=kind, Center="Cell")
+            att = ET.SubElement(grid, "Attribute", Name=name, AttributeType=kind, Center=center)
             _xdmf_data_item(att, h5name, f"/xdmf/step_{k}/{name}", v.shape[1:], v.dtype)
         if region_ids:
             att = ET.SubElement(
@@ -268,6 +289,7 @@ def write_results(
     attrs: Mapping[str, Any] | None = None,
     newton_history: Sequence[Mapping[str, Any]] | None = None,
     xdmf_time: str | None = None,
+    node_fields: Mapping[str, np.ndarray] | None = None,
 ) -> Path:
     """Write a results file ``path`` (HDF5, see the module docstring) and its XDMF sidecar.
 
@@ -275,6 +297,7 @@ def write_results(
     step_values: name -> (n_steps,) (e.g. "load_factor", "voltage_V").
     element_fields: name -> (n_steps, n_elem, ...) (e.g. "J" (n_steps, n_elem),
         "cauchy_MPa" (n_steps, n_elem, 3, 3)).
+    node_fields: name -> (n_steps, n_nodes, ...) (e.g. "potential_V" (n_steps, n_nodes)).
     attrs: JSON-able metadata (case, provenance), one JSON-string HDF5 attribute per key.
     newton_history: one dict per Newton iteration (step, increment, iteration,
         residual_norm, ...), stored as columns under /newton.
@@ -291,12 +314,13 @@ def write_results(
             f"results file name {path.name!r} must not contain ':' (XDMF "
             "references the HDF5 file as 'name:/dataset')"
         )
-    u, steps, fields, encoded = _validate(
+    u, steps, fields, encoded, nodal = _validate(
         mesh,
         displacement_mm,
         dict(step_values or {}),
         dict(element_fields or {}),
         dict(attrs or {}),
+        dict(node_fields or {}),
     )
     newton = _newton_columns(list(newton_history or []))
     if xdmf_time is not None:
@@ -311,9 +335,9 @@ def write_results(
 
     with _temporary_beside(path) as tmp_h5, _temporary_beside(xdmf_path) as tmp_xdmf:
         with h5py.File(tmp_h5, "w") as f:
-            _write_hdf5(f, mesh, u, steps, fields, encoded, newton)
+            _write_hdf5(f, mesh, u, steps, fields, encoded, newton, nodal)
         _fsync(tmp_h5)
-        tree = _xdmf_tree(path.name, mesh, u, fields, times, region_ids)
+        tree = _xdmf_tree(path.name, mesh, u, fields, times, region_ids, nodal)
         tree.write(tmp_xdmf, encoding="utf-8", xml_declaration=True)
         _fsync(tmp_xdmf)
         os.replace(tmp_h5, path)
@@ -326,6 +350,7 @@ def read_results(path: str | os.PathLike) -> dict[str, Any]:
 
     Returns a dict: "mesh" (Mesh), "displacement_mm" (n_steps, n_nodes, 3), "steps"
     {name: (n_steps,)}, "fields" {name: (n_steps, n_elem, ...)} (element fields),
+    "node_fields" {name: (n_steps, n_nodes, ...)} (nodal fields besides the displacement),
     "attrs" {key: decoded JSON value}, "newton" {column: (n_rows,)} in written column order,
     "format_version" (int).
     """
@@ -354,7 +379,14 @@ def read_results(path: str | os.PathLike) -> dict[str, Any]:
             "mesh": mesh,
             "displacement_mm": f["fields/displacement_mm"][()],
             "steps": {name: d[()] for name, d in f["steps"].items()},
-            "fields": {name: d[()] for name, d in f["fields"].items() if name != "displacement_mm"},
+            "fields": {
+                name: d[()]
+                for name, d in f["fields"].items()
+                if name != "displacement_mm" and d.attrs.get("center") != "node"
+            },
+            "node_fields": {
+                name: d[()] for name, d in f["fields"].items() if d.attrs.get("center") == "node"
+            },
             "attrs": {
                 k: json.loads(v)
                 for k, v in f.attrs.items()

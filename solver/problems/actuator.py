@@ -228,7 +228,7 @@ def _electrode_sets(a: Actuator) -> list[tuple[Electrode, np.ndarray]]:
     if not any(e.applied for e, _ in out) or all(e.applied for e, _ in out):
         raise ActuatorError(
             f"{a.source}: the potential model needs an electrode at the applied voltage "
-            "(voltage = \"applied\") and one at a fixed potential (voltage_V, e.g. 0.0 = ground)"
+            '(voltage = "applied") and one at a fixed potential (voltage_V, e.g. 0.0 = ground)'
         )
     for i, (e1, n1) in enumerate(out):
         for e2, n2 in out[i + 1 :]:

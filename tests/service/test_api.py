@@ -103,11 +103,22 @@ def test_submit_get_and_location(client):
         ({**CASE, "active": {"fiber_angle_deg": 120}}, "active.fiber_angle_deg"),
         ({"problem": "sphere"}, "problem"),
         ([1, 2], "(case)"),
+        ({**CASE, "electric": {"model": "charge"}}, "electric.model"),
+        ({**CASE, "geometry": {"electrode_length_mm": 200.0}}, "geometry"),
     ],
 )
 def test_invalid_case_names_the_field(client, body, field):
     body = assert_problem(client.post("/v1/jobs", json=body), 422, field)
     assert body["type"] == "urn:frde:problem:invalid-case" and field in body["detail"]
+
+
+def test_potential_model_case_is_accepted(client):
+    body = {**CASE, "electric": {"model": "potential"}, "geometry": {"electrode_length_mm": 50}}
+    r = client.post("/v1/jobs", json=body)
+    assert r.status_code == 202, r.text
+    case = client.get(r.headers["Location"]).json()["case"]
+    assert case["electric"] == {"model": "potential"}
+    assert case["geometry"]["electrode_length_mm"] == 50.0
 
 
 def test_malformed_json(client):
