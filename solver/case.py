@@ -161,6 +161,13 @@ class ElectricSpec(_Spec):
     )
 
 
+def check_charge_control(case) -> None:
+    """``loading.charge_C`` needs the potential model (it then replaces ``loading.voltage_V``,
+    which is ignored: a resolved case carries both, so they cannot be exclusive)."""
+    if case.loading.charge_C is not None and case.electric.model != "potential":
+        raise ValueError('loading.charge_C needs electric.model = "potential"')
+
+
 class ElectrodeSpec(_Spec):
     """An electrode on a boundary set (potential model): at the applied voltage or fixed."""
 
@@ -204,6 +211,13 @@ class BilayerLoading(_Spec):
     voltage_V: float = Field(4000.0, ge=0.0, le=1e6)
     increments: int = Field(4, ge=1, le=1000)
     tip: Literal["free", "blocked"] = "free"
+    charge_C: float | None = Field(
+        None,
+        gt=0.0,
+        le=1.0,
+        description="potential model: drive the case by this charge on the applied electrode "
+        "(ramped from 0); loading.voltage_V is then ignored and the voltage is an output",
+    )
 
 
 class BilayerCase(_Spec):
@@ -217,6 +231,11 @@ class BilayerCase(_Spec):
     electric: ElectricSpec = ElectricSpec()
     mesh: MeshSpec | None = None
     solver: SolverSpec = SolverSpec()
+
+    @model_validator(mode="after")
+    def _charge(self) -> BilayerCase:
+        check_charge_control(self)
+        return self
 
 
 class PureShearGeometry(_Spec):
@@ -413,6 +432,13 @@ class ReactionSpec(_Spec):
 class MeshLoading(_Spec):
     voltage_V: float = Field(0.0, ge=0.0, le=1e6, description="0: a mechanical case")
     increments: int = Field(4, ge=1, le=1000)
+    charge_C: float | None = Field(
+        None,
+        gt=0.0,
+        le=1.0,
+        description="potential model: drive the case by this charge on the applied electrode "
+        "(ramped from 0); loading.voltage_V is then ignored and the voltage is an output",
+    )
 
 
 class MeshOptions(_Spec):
@@ -470,6 +496,9 @@ class MeshCase(_Spec):
                 "with [[stage]], give the voltage per stage (stage.voltage_V), not "
                 "loading.voltage_V"
             )
+        check_charge_control(self)
+        if self.stage and self.loading.charge_C is not None:
+            raise ValueError("loading.charge_C drives one ramp: it does not combine with [[stage]]")
         potential = self.electric.model == "potential"
         if self.electrode and not potential:
             raise ValueError('[[electrode]] needs electric.model = "potential"')
@@ -503,6 +532,13 @@ class FilmPrestretch(_Spec):
 class FilmLoading(_Spec):
     voltage_V: float = Field(10000.0, ge=0.0, le=1e7)
     increments: int = Field(10, ge=1, le=1000)
+    charge_C: float | None = Field(
+        None,
+        gt=0.0,
+        le=1.0,
+        description="potential model: drive the case by this charge on the applied electrode "
+        "(ramped from 0); loading.voltage_V is then ignored and the voltage is an output",
+    )
 
 
 class FilmCase(_SingleLayerCase):
@@ -517,6 +553,11 @@ class FilmCase(_SingleLayerCase):
     electric: ElectricSpec = ElectricSpec()
     mesh: MeshSpec | None = None
     solver: SolverSpec = SolverSpec()
+
+    @model_validator(mode="after")
+    def _charge(self) -> FilmCase:
+        check_charge_control(self)
+        return self
 
 
 Case = Annotated[

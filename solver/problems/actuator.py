@@ -22,7 +22,7 @@ import numpy as np
 
 from solver.fem.assembly import Region
 from solver.fem.boundary import BoundarySet, nodal_weights
-from solver.fem.constraints import POTENTIAL, Dirichlet, NodalForces, constant, ramp
+from solver.fem.constraints import POTENTIAL, Dirichlet, NodalForces, Tie, constant, ramp
 from solver.fem.elements import element_for
 from solver.fem.mesh import Mesh
 from solver.fem.newton import NewtonOptions, Report, Stage
@@ -120,6 +120,7 @@ class Actuator:
     """Regions' ``field_V_per_mm`` are per ``voltage_V`` (their field at that voltage);
     with stages, ``voltage_V`` is that reference and each stage scales it."""
     charge_factor: float = 1.0  # undoes a symmetry for the charge (2 for a half model)
+    charge_C: float | None = None  # potential model: drive by this charge, not the voltage
     electrodes: list[Electrode] = field(default_factory=list)
     """The potential formulation's electrodes; empty: the nominal-field model (regions'
     fields)."""
@@ -240,11 +241,16 @@ def _electrode_sets(a: Actuator) -> list[tuple[Electrode, np.ndarray]]:
     return out
 
 
-def _electrode_conditions(a: Actuator, scale: float, v0: float, v1: float) -> list[Dirichlet]:
+def _electrode_conditions(
+    a: Actuator, scale: float, v0: float, v1: float, applied: bool = True
+) -> list[Dirichlet]:
     """The electrodes' prescribed potentials (scaled by ``scale``): the applied ones ramp
-    from v0 to v1 (V), the others hold their voltage_V."""
+    from v0 to v1 (V) (left out unless ``applied``: charge control), the others hold their
+    voltage_V."""
     bcs = []
     for e, nodes in _electrode_sets(a):
+        if e.applied and not applied:
+            continue
         value = ramp(v0 / scale, v1 / scale) if e.applied else constant(e.voltage_V / scale)
         bcs.append(Dirichlet(nodes, POTENTIAL, value, f"electrode {e.set}"))
     return bcs
@@ -320,14 +326,23 @@ def build(a: Actuator) -> ProblemSetup:
         points.append((p, mesh.cells[e], N))
     reactions = [(r, _set(a, r.set, f"reaction {r.key!r}").nodes) for r in a.reactions]
     V = a.voltage_V
+    Q = a.charge_C
+    ties = []
+    if Q is not None and (not a.potential or a.stages):
+        raise ActuatorError(f"{a.source}: charge control needs the potential model, one ramp")
     if a.potential:
-        electric = V > 0
+        electric = V > 0 or Q is not None
         if not a.stages:
-            bcs = bcs + _electrode_conditions(a, scale, 0.0, V)
+            bcs = bcs + _electrode_conditions(a, scale, 0.0, V, applied=Q is None)
+        if Q is not None:  # the applied electrodes: one potential unknown, its dual the charge
+            f = -1e3 * scale * Q / a.charge_factor
+            ties = [Tie(applied, POTENTIAL, force_N=ramp(0.0, f), name="charge")]
     else:
         electric = V > 0 and any(np.any(r.field_V_per_mm != 0) for r in a.regions.values())
 
     def values(lam: float) -> dict:
+        if Q is not None:
+            return {"charge_C": lam * Q}
         return {"voltage_V": lam * V} if V > 0 or a.report_voltage else {"load_factor": lam}
 
     if not a.stages:
@@ -335,6 +350,7 @@ def build(a: Actuator) -> ProblemSetup:
             name=a.stage_name,
             n_reports=a.increments,
             dirichlet=bcs,
+            ties=ties,
             forces=forces,
             field_scale=(lambda lam: lam) if electric and not a.potential else (lambda lam: 0.0),
             values=values,
@@ -344,6 +360,8 @@ def build(a: Actuator) -> ProblemSetup:
 
     def step_values(rep: Report) -> dict:
         out = dict(rep.values)
+        if Q is not None:  # charge control: the voltage is an output
+            out = {"voltage_V": float(rep.potential_V[applied[0]]), **out}
         for p, nodes, N in points:
             u = N @ rep.u[nodes]
             out.update({f"{p.name}_u{c}_mm": float(u[AXES.index(c)]) for c in p.components})

@@ -168,6 +168,7 @@ def build(case: BilayerCase, symmetric: bool | None = None) -> ProblemSetup:
             report_voltage=True,
             electrodes=electrodes,
             charge_factor=factor,
+            charge_C=ld.charge_C,
         )
     )  # fmt: skip
 

@@ -17,7 +17,10 @@ records its force; the stage "voltage" holds that force as a dead load and ramps
 Under ``electric.model = "potential"`` the potential is solved instead: the face Z = T is
 the electrode at the voltage, Z = 0 the grounded one (both held at 0 V in the pre-stretch
 stage), and steps also carry the charge ``charge_C`` on the top electrode of the modelled
-patch (reference area a x a = 1 mm^2) and ``capacitance_F`` = charge / voltage.
+patch (reference area a x a = 1 mm^2) and ``capacitance_F`` = charge / voltage. With
+``loading.charge_C`` the charge drives the stage "charge" instead: the top electrode's
+potential is one unknown whose dual is the charge (ramped from 0), and the voltage is an
+output; the voltage-stretch curve is then single-valued in the charge through pull-in.
 
 Steps carry ``voltage_V``, ``field_V_per_mm`` (nominal, V / T), ``true_field_V_per_mm``
 (V / (stretch_thickness T)), ``stretch_in_plane`` and ``stretch_thickness``.
@@ -78,13 +81,14 @@ def build(case: FilmCase) -> ProblemSetup:
     also = [(edge_y, 1)]
 
     def electrodes(v_top) -> list[Dirichlet]:
-        """Under the potential model: top at v_top (lam -> scaled potential), bottom at 0."""
+        """Under the potential model: top at v_top (lam -> scaled potential; None: not
+        prescribed, charge control), bottom at 0."""
         if not potential:
             return []
-        return [
-            Dirichlet(top, POTENTIAL, v_top, "top electrode"),
-            Dirichlet(bottom, POTENTIAL, constant(0.0), "bottom electrode"),
-        ]
+        out = [Dirichlet(bottom, POTENTIAL, constant(0.0), "bottom electrode")]
+        if v_top is not None:
+            out.append(Dirichlet(top, POTENTIAL, v_top, "top electrode"))
+        return out
 
     def in_plane_force(rep: Report) -> float:
         """The total in-plane force on the shared unknown, N (X and Y edges)."""
@@ -102,15 +106,26 @@ def build(case: FilmCase) -> ProblemSetup:
             )
         )
 
+    Q = ld.charge_C
+
     def voltage_stage(reports: list[Report]) -> Stage:
         f = in_plane_force(reports[-1]) if reports else 0.0
+        ties = [Tie(edge_x, 0, force_N=constant(f), name="dead load", also=also)]
+        if Q is not None:  # the top electrode's potential: one unknown, its dual the charge
+            dirichlet = mirrors + electrodes(None)
+            ties.append(Tie(top, POTENTIAL, force_N=ramp(0.0, -1e3 * scale * Q), name="charge"))
+            values = lambda lam: {"charge_C": lam * Q}  # noqa: E731
+        else:
+            v_top = ramp(0.0, ld.voltage_V / (scale or 1.0))
+            dirichlet = mirrors + electrodes(v_top)
+            values = lambda lam: {"voltage_V": lam * ld.voltage_V}  # noqa: E731
         return Stage(
-            name="voltage",
+            name="charge" if Q is not None else "voltage",
             n_reports=ld.increments,
-            dirichlet=mirrors + electrodes(ramp(0.0, ld.voltage_V / (scale or 1.0))),
-            ties=[Tie(edge_x, 0, force_N=constant(f), name="dead load", also=also)],
+            dirichlet=dirichlet,
+            ties=ties,
             field_scale=(lambda lam: 0.0) if potential else (lambda lam: lam),
-            values=lambda lam: {"voltage_V": lam * ld.voltage_V},
+            values=values,
             even_in_lam=True,
         )
 
@@ -121,7 +136,10 @@ def build(case: FilmCase) -> ProblemSetup:
         if rep.stage == "prestretch":
             return None
         lt = 1.0 + float(rep.u[top, 2].mean()) / T
-        V = float(rep.values["voltage_V"])
+        if Q is not None:  # charge control: the voltage is the top electrode's potential
+            V = float(rep.potential_V[top[0]])
+        else:
+            V = float(rep.values["voltage_V"])
         out = {
             "voltage_V": V,
             "field_V_per_mm": V / T,

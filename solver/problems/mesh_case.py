@@ -248,5 +248,5 @@ def build(case: MeshCase, mesh_data: ActuatorMesh | None = None) -> ProblemSetup
     return actuator.build(
         Actuator(mesh, sets, regions, supports, points, reactions, V, case.loading.increments,
                  newton_options(case.solver), quad, prov, source=fname, stages=stages,
-                 electrodes=electrodes)
+                 electrodes=electrodes, charge_C=case.loading.charge_C)
     )  # fmt: skip

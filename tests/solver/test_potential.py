@@ -212,3 +212,44 @@ def solve_case_build(case: dict):
 
     c = resolve_case(case)
     return PROBLEMS[c.problem].build(c)
+
+
+def test_charge_control_traces_the_free_film_through_pull_in():
+    """Driven by the charge, the free film passes the voltage maximum (pull-in) without
+    continuation: every step lies on the homogeneous voltage-stretch curve, before and after
+    the peak, and the sampled peak approaches solver.homogeneous.pull_in."""
+    from solver.homogeneous import pull_in
+
+    res = solve_case({"problem": "film", "electric": {"model": "potential"},
+                      "loading": {"charge_C": 8e-9, "increments": 40}})  # fmt: skip
+    assert res["status"] == "completed", res["message"]
+    steps = res["steps"]
+    lam = np.array([s["stretch_in_plane"] for s in steps])
+    V = np.array([s["voltage_V"] for s in steps])
+    q = np.array([s["charge_C"] for s in steps])
+    assert np.allclose(q, 8e-9 * np.arange(1, 41) / 40, rtol=1e-9)  # the charge drives
+    mat = preset("vhb4905")
+    E3, _ = biaxial_field(mat, lam)
+    assert np.allclose(V, E3 * 0.5, rtol=1e-6)
+    p = pull_in(mat)
+    k = int(np.argmax(V))
+    assert 0 < k < len(V) - 5 and V[-1] < 0.97 * V[k]  # past the peak, well down the branch
+    assert lam[-1] > 1.6 and np.all(np.diff(lam) > 0)  # the stretch keeps rising
+    assert V[k] == pytest.approx(p.field_V_per_mm * 0.5, rel=2e-4)
+    assert V[k] <= p.field_V_per_mm * 0.5 * (1 + 1e-9)  # a sample cannot exceed the peak
+
+
+def test_bilayer_charge_control_reaches_the_voltage_controlled_state():
+    """Driving the bilayer by the charge the voltage-controlled run ends with gives that
+    run's state (and its voltage) back."""
+    mesh = {"elements_length": 12, "elements_width": 2, "elements_per_layer": 1}
+    base = {"electric": {"model": "potential"}, "mesh": mesh}
+    tight = {"rtol": 1e-10, "utol": 1e-9}
+    by_v = solve_case({**base, "loading": {"voltage_V": 3000.0, "increments": 3},
+                       "solver": tight})  # fmt: skip
+    Q = by_v["steps"][-1]["charge_C"]
+    by_q = solve_case({**base, "loading": {"charge_C": Q, "increments": 3}, "solver": tight})
+    a, b = by_v["steps"][-1], by_q["steps"][-1]
+    assert b["voltage_V"] == pytest.approx(3000.0, rel=1e-7)
+    assert b["tip_uz_mm"] == pytest.approx(a["tip_uz_mm"], rel=1e-6)
+    assert b["charge_C"] == pytest.approx(Q, rel=1e-9)
