@@ -3,10 +3,12 @@
     python scripts/stability_figures.py [--out docs/img]
 
 Writes stability-film.png (the free neo-Hookean film traced through and past pull-in over
-the homogeneous curve), stability-pure-shear.png (the VHB strip past its dead-load fold on
-two meshes, with the adaptive stepping's stop), stability-arch.png (the arch snap-through
-against displacement control) and pull-in-vs-fibre-angle.png / film-field-vs-stretch.png
-(the shipped study, run by ``frde sweep``), and prints the numbers the page quotes.
+the homogeneous curve), stability-charge-control.png (the same film past pull-in driven by
+the voltage with arc length and by the charge with load stepping, potential model),
+stability-pure-shear.png (the VHB strip past its dead-load fold on two meshes, with the
+adaptive stepping's stop), stability-arch.png (the arch snap-through against displacement
+control) and pull-in-vs-fibre-angle.png / film-field-vs-stretch.png (the shipped study, run
+by ``frde sweep``), and prints the numbers the page quotes.
 """
 
 from __future__ import annotations
@@ -206,6 +208,67 @@ def arch(out: Path) -> None:
     fig.savefig(out / "stability-arch.png", dpi=120)
 
 
+def charge(out: Path) -> None:
+    """The free neo-Hookean film past pull-in two ways: voltage-driven with arc length, and
+    charge-driven (potential model) with the plain adaptive stepping."""
+    mat_spec = {"material": "silicone", "c01_MPa": 0.0}
+    t0 = time.perf_counter()
+    by_v = solve_case({
+        "problem": "film", "material": mat_spec, "electric": {"model": "potential"},
+        "loading": {"voltage_V": 40000.0, "increments": 16},
+        "solver": {"continuation": "arc_length", "max_steps": 120},
+    })  # fmt: skip
+    t1 = time.perf_counter()
+    mat = parse_case({"problem": "film", "material": mat_spec}).material.build()
+    p = pull_in(mat)
+    # the charge at stretch 4 on the homogeneous curve (D0 = eps J C^-1 E0 on 1 mm^2)
+    lam_end = 4.0
+    E_end, l3_end = biaxial_field(mat, np.array([lam_end]))
+    q_end = float(mat.eps * lam_end**2 / l3_end[0] * E_end[0] * 1e-3)
+    by_q = solve_case({
+        "problem": "film", "material": mat_spec, "electric": {"model": "potential"},
+        "loading": {"charge_C": q_end, "increments": 80},
+    })  # fmt: skip
+    t2 = time.perf_counter()
+    rows = []
+    for name, r, wall in (("voltage + arc length", by_v, t1 - t0), ("charge", by_q, t2 - t1)):
+        lam = np.array([s["stretch_in_plane"] for s in r["steps"]])
+        E = np.array([s["field_V_per_mm"] for s in r["steps"]])
+        err = np.abs(E / biaxial_field(mat, lam)[0] - 1).max()
+        k = int(np.argmax(E))
+        peak = (  # arc length reports the limit point itself; else the highest step
+            (r["limit_points"][0]["field_V_per_mm"], r["limit_points"][0]["stretch_in_plane"])
+            if r["limit_points"]
+            else (E[k], lam[k])
+        )
+        print(
+            f"charge: {name}: {r['status']}, {len(lam)} steps to stretch {lam.max():.3f}, "
+            f"{r['provenance']['newton_iterations']} Newton iterations, {wall:.2f} s; max "
+            f"|E/E_hom - 1| = {err:.1e}; peak {peak[0]:.3f} V/mm at stretch {peak[1]:.4f} "
+            f"(pull_in {p.field_V_per_mm:.3f} at {p.stretch:.4f})"
+        )
+        rows.append((name, r, lam, E))
+    fig = Figure(figsize=(10, 4.2), layout="constrained")
+    ax1, ax2 = fig.subplots(1, 2)
+    grid = np.linspace(1.0, 4.0, 300)[1:]
+    ax1.plot(grid, biaxial_field(mat, grid)[0] * 1e-3, "-", color="0.4", label="homogeneous")
+    for (name, _r, lam, E), mk in zip(rows, ("o", "x"), strict=True):
+        ax1.plot(lam, E * 1e-3, mk, ms=5, label=f"FE film, {name}")
+    ax1.plot([p.stretch], [p.field_V_per_mm * 1e-3], "*", ms=14, color="C3", label="pull_in")
+    ax1.set(xlabel="in-plane stretch", ylabel="nominal field V / T (kV/mm)", xlim=(1, 4))
+    ax1.legend()
+    ax1.grid(alpha=0.3)
+    for (name, r, lam, E), mk in zip(rows, ("o", "x"), strict=True):
+        q = np.array([s["charge_C"] for s in r["steps"]]) * 1e9
+        on = lam <= lam_end * (1 + 1e-9)
+        ax2.plot(q[on], E[on] * 1e-3, mk, ms=5, label=name)
+    ax2.set(xlabel="charge on the 1 mm^2 patch (nC)", ylabel="nominal field (kV/mm)",
+            title="up to stretch 4: one field per charge")  # fmt: skip
+    ax2.legend()
+    ax2.grid(alpha=0.3)
+    fig.savefig(out / "stability-charge-control.png", dpi=120)
+
+
 def study(out: Path) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         cmd = ["frde", "sweep", str(ROOT / "studies" / "pull-in-vs-fibre-angle.toml"), "--out", tmp]
@@ -217,10 +280,14 @@ def study(out: Path) -> None:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "img")
-    ap.add_argument("--only", choices=["film", "pure_shear", "arch", "study"], nargs="*")
+    ap.add_argument(
+        "--only", choices=["film", "charge", "pure_shear", "arch", "study"], nargs="*"
+    )
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
-    for name, fn in (("film", film), ("pure_shear", pure_shear), ("arch", arch), ("study", study)):
+    figures = (("film", film), ("charge", charge), ("pure_shear", pure_shear), ("arch", arch),
+               ("study", study))  # fmt: skip
+    for name, fn in figures:
         if not args.only or name in args.only:
             fn(args.out)
     return 0
