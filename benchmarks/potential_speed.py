@@ -47,7 +47,7 @@ def run(folder: Path, model: str, angle: float | None, tip: str) -> dict:
         "newton_iterations": prov["newton_iterations"],
         "factorizations": prov["work"]["factorizations"],
         "dofs": prov["dofs"],
-        "output": last.get("tip_uz_mm", last.get("blocking_force_N")),
+        "output": last["blocking_force_N"] if tip == "blocked" else last["tip_uz_mm"],
     }
 
 

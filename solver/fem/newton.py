@@ -184,6 +184,7 @@ class StageSystem:
         # moving: prescribed displacements change with lam (a prescribed potential that
         # ramps is a load like a field: the path predictors serve it)
         self.moving = bool(np.any(changes[:n3]))
+        self.potential_moving = bool(np.any(changes[n3:]))
         # the reduced unknowns that are potentials: odd in lam where displacements are even
         red_phi = self.dm.red[n3:]
         self.odd = np.zeros(self.dm.n_red, bool)
@@ -528,6 +529,10 @@ def _adaptive(
                     q_pred = _even_odd_predictor(pts, lam_try, system.odd)
                 else:
                     q_pred = extrapolate(pts, lam_try)
+            elif system.potential_moving:
+                # the first increment of a prescribed potential: the linear (Dirichlet)
+                # predictor gives the potential field of the undeformed body
+                q_pred = system.dirichlet_predictor(q, lam, lam_try)
             else:
                 q_pred = q
             res = system.newton(q_pred, lam_try)
