@@ -399,18 +399,31 @@ class BoundarySpec(_Spec):
     fix: list[Axis] = []
     displacement_mm: dict[Axis, float] = {}
     force_N: dict[Axis, float] = {}
+    rigid: list[Axis] = Field(
+        [],
+        description="the set moves as one body in these components (a rigid clamp): its "
+        "displacement_mm or force_N (the total) is the clamp's; neither: free, no net force",
+    )
+    hold: list[Axis] = Field(
+        [],
+        description="[[stage.boundary]] only: the set carries, as a dead load, the reaction "
+        "it had at the end of the previous stage (e.g. a pre-stretch's clamp force)",
+    )
 
     @model_validator(mode="after")
     def _something_and_no_clash(self) -> BoundarySpec:
-        if not (self.fix or self.displacement_mm or self.force_N):
-            raise ValueError("give fix, displacement_mm and/or force_N")
+        if not (self.fix or self.displacement_mm or self.force_N or self.rigid or self.hold):
+            raise ValueError("give fix, displacement_mm, force_N, rigid and/or hold")
         both = set(self.fix) & set(self.displacement_mm)
         clash = (set(self.fix) | set(self.displacement_mm)) & set(self.force_N)
-        if both or clash:
+        held = set(self.hold) & (set(self.fix) | set(self.displacement_mm) | set(self.force_N))
+        if both or clash or held:
             raise ValueError(
-                f"component(s) {sorted(both | clash)} are both prescribed and loaded (or "
-                "fixed and displaced): give each component one condition"
+                f"component(s) {sorted(both | clash | held)} have more than one condition "
+                "(fixed, displaced, loaded or held): give each component one"
             )
+        if set(self.rigid) & set(self.fix):
+            raise ValueError("a fixed component need not be rigid: give it in one of the two")
         return self
 
 
@@ -497,6 +510,16 @@ class MeshCase(_Spec):
                 "loading.voltage_V"
             )
         check_charge_control(self)
+        if any(b.hold for b in self.boundary):
+            raise ValueError(
+                "boundary: hold takes the reaction of a previous stage: give it in a "
+                "[[stage.boundary]] of a later stage"
+            )
+        if self.stage and any(b.hold for b in self.stage[0].boundary):
+            raise ValueError(
+                f"stage {self.stage[0].name!r}: hold takes the reaction of the previous "
+                "stage, and the first stage has none"
+            )
         if self.stage and self.loading.charge_C is not None:
             raise ValueError("loading.charge_C drives one ramp: it does not combine with [[stage]]")
         potential = self.electric.model == "potential"

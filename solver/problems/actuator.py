@@ -38,13 +38,20 @@ class ActuatorError(ValueError):
 @dataclass
 class Support:
     """Conditions on one boundary set: components held at 0, prescribed displacements (mm,
-    ramped) and dead forces (N, the total on the set, ramped). Components are 0, 1, 2."""
+    ramped; a value, or one per node of the set) and dead forces (N, the total on the set,
+    ramped). Components are 0, 1, 2. In a ``rigid`` component the set moves as one body (one
+    shared unknown: a rigid clamp) whose displacement is prescribed, or which carries the
+    total force (zero when neither is given). In a ``hold`` component (a stage's support) the
+    set carries, as a dead load, the reaction it had at the end of the previous stage (per
+    node; for a rigid component, its total)."""
 
     set: str
     fix: tuple[int, ...] = ()
-    displacement_mm: dict[int, float] = field(default_factory=dict)
+    displacement_mm: dict[int, float | np.ndarray] = field(default_factory=dict)
     force_N: dict[int, float] = field(default_factory=dict)
     where: str = ""  # for messages, e.g. "boundary[2]"
+    rigid: tuple[int, ...] = ()
+    hold: tuple[int, ...] = ()
 
 
 @dataclass
@@ -186,31 +193,73 @@ def _set(a: Actuator, name: str, where: str) -> BoundarySet:
     return a.sets[name]
 
 
-def _conditions(a: Actuator, supports: list[Support], before: dict, ramped: bool):
-    """Dirichlet conditions and dead forces of ``supports``, each ramped from its value in
-    ``before`` ((set, component, kind) -> value; 0 if absent) to its own (held at it when not
-    ``ramped``); returns them, whether anything moves, and the values they end at."""
-    bcs, forces, moving, after = [], [], False, {}
+@dataclass
+class Conditions:
+    """What a list of supports prescribes: Dirichlet conditions, rigid ties, dead forces,
+    the reactions to hold ((nodes, component, rigid) from the previous stage), whether any
+    prescribed value moves, and the values they end at ((set, component, kind) -> value)."""
+
+    dirichlet: list = field(default_factory=list)
+    ties: list = field(default_factory=list)
+    forces: list = field(default_factory=list)
+    holds: list = field(default_factory=list)
+    moving: bool = False
+    after: dict = field(default_factory=dict)
+
+    @property
+    def fixes_something(self) -> bool:
+        return bool(self.dirichlet) or any(t.displacement_mm is not None for t in self.ties)
+
+
+def _conditions(a: Actuator, supports: list[Support], before: dict, ramped: bool) -> Conditions:
+    """The conditions of ``supports``, each ramped from its value in ``before`` ((set,
+    component, kind) -> value; 0 if absent) to its own (held at it when not ``ramped``)."""
+    out = Conditions()
     for s in supports:
         bs = _set(a, s.set, s.where or f"support on {s.set!r}")
         for c in s.fix:
-            bcs.append(Dirichlet(bs.nodes, c, constant(0.0), f"{s.set} fix {AXES[c]}"))
+            out.dirichlet.append(Dirichlet(bs.nodes, c, constant(0.0), f"{s.set} fix {AXES[c]}"))
         for c, v in s.displacement_mm.items():
             v0 = before.get((s.set, c, "u"), 0.0) if ramped else v
-            bcs.append(Dirichlet(bs.nodes, c, ramp(v0, v), f"{s.set} u_{AXES[c]}"))
-            moving |= v != v0
-            after[(s.set, c, "u")] = v
+            if c in s.rigid:
+                out.ties.append(Tie(bs.nodes, c, displacement_mm=ramp(v0, v), name=s.set))
+            else:
+                out.dirichlet.append(Dirichlet(bs.nodes, c, ramp(v0, v), f"{s.set} u_{AXES[c]}"))
+            out.moving |= bool(np.any(v != v0))
+            out.after[(s.set, c, "u")] = v
         for c, total in s.force_N.items():
-            if bs.faces:
-                nodes, w = nodal_weights(a.mesh.points, bs.faces)
-            else:  # a bare node set: equal shares
-                nodes, w = bs.nodes, np.ones(len(bs.nodes))
             f0 = before.get((s.set, c, "f"), 0.0) if ramped else total
-            share = w / w.sum()
-            forces.append(NodalForces(nodes, c, ramp(f0 * share, total * share), f"{s.set} F"))
-            moving |= total != f0
-            after[(s.set, c, "f")] = total
-    return bcs, forces, moving, after
+            if c in s.rigid:
+                out.ties.append(Tie(bs.nodes, c, force_N=ramp(f0, total), name=s.set))
+            else:
+                if bs.faces:
+                    nodes, w = nodal_weights(a.mesh.points, bs.faces)
+                else:  # a bare node set: equal shares
+                    nodes, w = bs.nodes, np.ones(len(bs.nodes))
+                share = w / w.sum()
+                f = NodalForces(nodes, c, ramp(f0 * share, total * share), f"{s.set} F")
+                out.forces.append(f)
+            out.moving |= total != f0
+            out.after[(s.set, c, "f")] = total
+        for c in s.rigid:
+            if c not in s.displacement_mm and c not in s.force_N and c not in s.hold:
+                out.ties.append(Tie(bs.nodes, c, force_N=constant(0.0), name=s.set))
+        out.holds += [(bs.nodes, c, c in s.rigid, s.set) for c in s.hold]
+    return out
+
+
+def _held(holds: list, report: Report) -> tuple[list[Tie], list[NodalForces]]:
+    """Dead loads equal to the reactions of ``report`` (the previous stage's end) on the
+    held sets: a rigid component's total on its tie, else each node's own reaction."""
+    ties, forces = [], []
+    n = len(report.u)
+    r = report.internal_force[: 3 * n].reshape(n, 3)
+    for nodes, c, rigid, name in holds:
+        if rigid:
+            ties.append(Tie(nodes, c, force_N=constant(float(r[nodes, c].sum())), name=name))
+        else:
+            forces.append(NodalForces(nodes, c, constant(r[nodes, c].copy()), f"{name} held"))
+    return ties, forces
 
 
 def potential_scale_V(regions: dict[str, Region]) -> float:
@@ -256,22 +305,27 @@ def _electrode_conditions(
     return bcs
 
 
-def _staged(a: Actuator, scale: float | None = None) -> list[Stage]:
+def _staged(a: Actuator, scale: float | None = None) -> list:
     """The stages of a staged actuator: the actuator's supports in each (ramped in the first,
-    held after), each stage's own ramped from the previous stage's values."""
+    held after), each stage's own ramped from the previous stage's values. A stage that holds
+    a reaction is a function of the reports so far (it needs the previous stage's end)."""
     vref = a.voltage_V if a.voltage_V > 0 else 1.0
     stages, before, v_prev = [], {}, 0.0
     for k, plan in enumerate(a.stages):
-        base_bcs, base_forces, base_moving, base_after = _conditions(
-            a, a.supports, before, ramped=k == 0
-        )
-        bcs, forces, moving, after = _conditions(a, plan.supports, before, ramped=True)
-        if not bcs + base_bcs:
+        base = _conditions(a, a.supports, before, ramped=k == 0)
+        own = _conditions(a, plan.supports, before, ramped=True)
+        if not (base.fixes_something or own.fixes_something):
             raise ActuatorError(
                 f"{a.source}: stage {plan.name!r} fixes or prescribes nothing: the body is "
                 "free to move"
             )
+        if own.holds and k == 0:
+            raise ActuatorError(
+                f"{a.source}: stage {plan.name!r} holds a reaction, but there is no previous "
+                "stage to take it from"
+            )
         v0, v1 = v_prev, plan.voltage_V
+        bcs = base.dirichlet + own.dirichlet
         if scale is not None:
             bcs = bcs + _electrode_conditions(a, scale, v0, v1)
 
@@ -281,15 +335,36 @@ def _staged(a: Actuator, scale: float | None = None) -> list[Stage]:
         def values(lam: float, k=k, voltage=voltage) -> dict:
             return {"stage": k + 1, "load_factor": lam, "voltage_V": voltage(lam)}
 
-        stages.append(Stage(
-            name=plan.name, n_reports=plan.increments, dirichlet=base_bcs + bcs,
-            forces=base_forces + forces,
-            field_scale=(lambda lam: 0.0) if scale is not None
-            else (lambda lam, voltage=voltage: voltage(lam) / vref), values=values,
-            # a stage that only raises the voltage from zero: the response is even in lam
-            even_in_lam=v0 == 0.0 and v1 > 0 and not (moving or (k == 0 and base_moving)),
-        ))  # fmt: skip
-        before, v_prev = {**before, **base_after, **after}, v1
+        moving = own.moving or (k == 0 and base.moving)
+
+        def make(
+            reports,
+            plan=plan,
+            bcs=bcs,
+            base=base,
+            own=own,
+            voltage=voltage,
+            values=values,
+            moving=moving,
+            v0=v0,
+            v1=v1,
+        ) -> Stage:
+            ties, forces = _held(own.holds, reports[-1]) if own.holds else ([], [])
+            return Stage(
+                name=plan.name, n_reports=plan.increments, dirichlet=bcs,
+                ties=base.ties + own.ties + ties, forces=base.forces + own.forces + forces,
+                field_scale=(lambda lam: 0.0) if scale is not None
+                else (lambda lam: voltage(lam) / vref), values=values,
+                # a stage that only raises the voltage from zero: the response is even in lam
+                even_in_lam=v0 == 0.0 and v1 > 0 and not moving,
+            )  # fmt: skip
+
+        if own.holds:
+            make.expected_reports = plan.increments
+            stages.append(make)
+        else:
+            stages.append(make(None))
+        before, v_prev = {**before, **base.after, **own.after}, v1
     return stages
 
 
@@ -308,11 +383,14 @@ def build(a: Actuator) -> ProblemSetup:
     if a.stages:
         stages = _staged(a, scale)
     else:
-        bcs, forces, moving, _ = _conditions(a, a.supports, {}, ramped=True)
-        if not bcs:
+        cond = _conditions(a, a.supports, {}, ramped=True)
+        bcs, forces, moving = cond.dirichlet, cond.forces, cond.moving
+        if not cond.fixes_something:
             raise ActuatorError(
                 f"{a.source}: no support fixes or prescribes anything: the body is free to move"
             )
+        if cond.holds:
+            raise ActuatorError(f"{a.source}: holding a reaction needs a previous [[stage]]")
     points = []
     for p in a.points:
         hit = locate(mesh, np.asarray(p.at_mm, float))
@@ -327,7 +405,7 @@ def build(a: Actuator) -> ProblemSetup:
     reactions = [(r, _set(a, r.set, f"reaction {r.key!r}").nodes) for r in a.reactions]
     V = a.voltage_V
     Q = a.charge_C
-    ties = []
+    ties = [] if a.stages else list(cond.ties)
     if Q is not None and (not a.potential or a.stages):
         raise ActuatorError(f"{a.source}: charge control needs the potential model, one ramp")
     if a.potential:
@@ -336,7 +414,7 @@ def build(a: Actuator) -> ProblemSetup:
             bcs = bcs + _electrode_conditions(a, scale, 0.0, V, applied=Q is None)
         if Q is not None:  # the applied electrodes: one potential unknown, its dual the charge
             f = -1e3 * scale * Q / a.charge_factor
-            ties = [Tie(applied, POTENTIAL, force_N=ramp(0.0, f), name="charge")]
+            ties.append(Tie(applied, POTENTIAL, force_N=ramp(0.0, f), name="charge"))
     else:
         electric = V > 0 and any(np.any(r.field_V_per_mm != 0) for r in a.regions.values())
 

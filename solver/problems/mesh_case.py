@@ -220,7 +220,8 @@ def build(case: MeshCase, mesh_data: ActuatorMesh | None = None) -> ProblemSetup
         return [
             Support(b.set, tuple(AXES[c] for c in b.fix),
                     {AXES[c]: v for c, v in b.displacement_mm.items()},
-                    {AXES[c]: v for c, v in b.force_N.items()}, where=f"{where}[{i}]")
+                    {AXES[c]: v for c, v in b.force_N.items()}, where=f"{where}[{i}]",
+                    rigid=tuple(AXES[c] for c in b.rigid), hold=tuple(AXES[c] for c in b.hold))
             for i, b in enumerate(boundary)
         ]  # fmt: skip
 

@@ -5,7 +5,9 @@ faces Y = 0 and Y = H hold x = lambda_h X and u_z = 0; the top clamp has u_y = 0
 clamp moves in Y as one rigid body. Stage "prestretch" drives the clamp separation to
 lambda_v H at V = 0 and records the clamp force P1; stage "voltage" holds P1 as a dead load and
 ramps the voltage. The strip is mirror-symmetric about X = W/2 and Z = T/2: with even element
-counts only that quarter is modelled (forces doubled).
+counts only that quarter is modelled (forces doubled). A preset of the general actuator
+description (``solver.problems.actuator``): the clamps are supports (the bottom one rigid in
+Y), the two stages are stage plans, and the second holds the first one's clamp reaction.
 """
 
 from __future__ import annotations
@@ -14,8 +16,10 @@ import numpy as np
 
 from solver.case import MeshSpec, PureShearCase
 from solver.fem.assembly import Region
-from solver.fem.constraints import Dirichlet, Tie, constant, ramp
-from solver.fem.newton import Report, Stage
+from solver.fem.boundary import BoundarySet
+from solver.fem.newton import Report
+from solver.problems import actuator
+from solver.problems.actuator import Actuator, StagePlan, Support
 from solver.problems.common import ProblemSetup, box_mesh, newton_options, reaction
 
 DEFAULT_INTEGRATION = "full"  # hex20 Gauss rule when a case does not say (docs/elements.md)
@@ -49,54 +53,36 @@ def build(case: PureShearCase) -> ProblemSetup:
     mat = case.material.build()
     regions = {"strip": Region(mesh.regions["strip"], mat, np.array([0.0, 0.0, ld.voltage_V / T]))}
     X = mesh.points[:, 0]
-    bottom = mesh.nodes_where(lambda x, y, z: np.isclose(y, 0.0))
-    top = mesh.nodes_where(lambda x, y, z: np.isclose(y, H))
-    xc = W / 2  # stretch about the centre line: u_x = (lambda_h - 1)(X - W/2)
-    ux_full = lambda nodes: (ps.horizontal - 1.0) * (X[nodes] - xc)  # noqa: E731
-    clamp_bcs = [
-        Dirichlet(top, 0, ramp(0.0, ux_full(top)), "top clamp x"),
-        Dirichlet(bottom, 0, ramp(0.0, ux_full(bottom)), "bottom clamp x"),
-        Dirichlet(top, 1, constant(0.0), "top clamp y"),
-        Dirichlet(top, 2, constant(0.0), "top clamp z"),
-        Dirichlet(bottom, 2, constant(0.0), "bottom clamp z"),
+    sets = {
+        "bottom_clamp": BoundarySet(mesh.nodes_where(lambda x, y, z: np.isclose(y, 0.0))),
+        "top_clamp": BoundarySet(mesh.nodes_where(lambda x, y, z: np.isclose(y, H))),
+    }
+    bottom = sets["bottom_clamp"].nodes
+    # the clamps stretch the strip about its centre line: u_x = (lambda_h - 1)(X - W/2)
+    ux = {k: (ps.horizontal - 1.0) * (X[b.nodes] - W / 2) for k, b in sets.items()}
+    supports = [
+        Support("top_clamp", fix=(1, 2), displacement_mm={0: ux["top_clamp"]}),
+        Support("bottom_clamp", fix=(2,), displacement_mm={0: ux["bottom_clamp"]}),
     ]
     if sym:
-        mid = mesh.nodes_where(
-            lambda x, y, z: np.isclose(x, W / 2) & ~np.isclose(y, 0) & ~np.isclose(y, H)
+        inner = lambda y: ~np.isclose(y, 0) & ~np.isclose(y, H)  # noqa: E731
+        sets["symmetry_x"] = BoundarySet(
+            mesh.nodes_where(lambda x, y, z: np.isclose(x, W / 2) & inner(y))
         )
-        clamp_bcs.append(Dirichlet(mid, 0, constant(0.0), "symmetry X = W/2"))
-        midz = mesh.nodes_where(
-            lambda x, y, z: np.isclose(z, T / 2) & ~np.isclose(y, 0) & ~np.isclose(y, H)
+        sets["symmetry_z"] = BoundarySet(
+            mesh.nodes_where(lambda x, y, z: np.isclose(z, T / 2) & inner(y))
         )
-        clamp_bcs.append(Dirichlet(midz, 2, constant(0.0), "symmetry Z = T/2"))
+        supports += [Support("symmetry_x", fix=(0,)), Support("symmetry_z", fix=(2,))]
     factor = 4.0 if sym else 1.0
     sep = -(ps.vertical - 1.0) * H  # bottom clamp displacement in Y at the end of stage 1
-    hold_x = [Dirichlet(b.nodes, b.component, constant(b.value_mm(1.0)), b.name) for b in clamp_bcs]
+    stages = [
+        StagePlan("prestretch", PRESTRETCH_REPORTS, 0.0,
+                  [Support("bottom_clamp", displacement_mm={1: sep}, rigid=(1,))]),
+        StagePlan("voltage", ld.increments, ld.voltage_V,
+                  [Support("bottom_clamp", rigid=(1,), hold=(1,))]),
+    ]  # fmt: skip
 
-    stage1 = Stage(
-        name="prestretch",
-        n_reports=PRESTRETCH_REPORTS,
-        dirichlet=clamp_bcs,
-        ties=[Tie(bottom, 1, displacement_mm=ramp(0.0, sep), name="bottom clamp y")],
-        field_scale=lambda lam: 0.0,
-        values=lambda lam: {"voltage_V": 0.0},
-    )
-
-    def stage2(reports: list[Report]) -> Stage:
-        P1 = reaction(reports[-1], bottom, 1)  # N on the modelled part, along +Y
-        return Stage(
-            name="voltage",
-            n_reports=ld.increments,
-            dirichlet=hold_x,
-            ties=[Tie(bottom, 1, force_N=constant(P1), name="dead load")],
-            field_scale=lambda lam: lam,
-            values=lambda lam: {"voltage_V": lam * ld.voltage_V},
-            even_in_lam=True,  # the dead load is held; only the field moves, entering squared
-        )
-
-    stage2.expected_reports = ld.increments
-
-    def step_values(rep: Report) -> dict | None:
+    def step_values(rep: Report, _row: dict) -> dict | None:
         if rep.stage == "prestretch" and rep.lam < 1.0:
             return None
         uy = float(rep.u[bottom[0], 1])
@@ -110,12 +96,12 @@ def build(case: PureShearCase) -> ProblemSetup:
         "symmetry": "quarter model X >= W/2, Z <= T/2 (mirror planes)" if sym else "full strip",
         "mesh": ms.model_dump(),
     }
-    return ProblemSetup(
-        mesh,
-        regions,
-        [stage1, stage2],
-        newton_options(case.solver),
-        step_values,
-        prov,
-        quad_order=ms.quadrature_order(DEFAULT_INTEGRATION),
-    )
+    return actuator.build(
+        Actuator(
+            mesh, sets, regions, supports, points=[], reactions=[],
+            voltage_V=ld.voltage_V, increments=ld.increments,
+            options=newton_options(case.solver),
+            quad_order=ms.quadrature_order(DEFAULT_INTEGRATION),
+            provenance=prov, source="the pure-shear strip", stages=stages, derived=step_values,
+        )
+    )  # fmt: skip

@@ -461,3 +461,67 @@ def test_merging_refined_nodes_joins_copies_that_straddle_a_rounding_boundary():
     points, ids = merge_points(xyz, tol)
     assert ids.tolist() == [0, 0, 1, 0] and len(points) == 2
     assert points[1].tolist() == [1.0, 0.0, 0.0]
+
+
+def test_pure_shear_staging_from_a_gmsh_file_equals_the_builtin_strip(tmp_path):
+    """The pure-shear strip's own quarter mesh as a mesh case: a rigid bottom clamp driven
+    in Y in a pre-stretch stage, then holding that stage's clamp reaction as a dead load while
+    the voltage ramps (``rigid`` and ``hold``), gives the built-in problem's numbers."""
+    from solver.problems import pure_shear
+
+    ms = {"elements_length": 8, "elements_width": 2, "elements_per_layer": 2}
+    ref_case = {"problem": "pure_shear", "mesh": ms, "solver": TIGHT,
+                "prestretch": {"horizontal": 1.0, "vertical": 2.0},
+                "loading": {"voltage_V": 4000.0, "increments": 2}}  # fmt: skip
+    ref = solve_case(ref_case)
+    m = pure_shear.build(resolve_case(ref_case)).mesh
+    H, T = 5.0, 0.5
+    surfaces = {
+        "bottom_clamp": faces_on(m, lambda x, y, z: np.isclose(y, 0.0)),
+        "top_clamp": faces_on(m, lambda x, y, z: np.isclose(y, H)),
+        "symmetry_x": faces_on(m, lambda x, y, z: np.isclose(x, 30.0)),
+        "symmetry_z": faces_on(m, lambda x, y, z: np.isclose(z, T / 2)),
+    }
+    path = write_gmsh(tmp_path / "strip.msh", m, surfaces)
+    case = {
+        "problem": "mesh",
+        "geometry": {"mesh_file": str(path)},
+        "regions": {"strip": {"material": "vhb4905", "electrode_gap_mm": T}},
+        "boundary": [
+            {"set": "top_clamp", "fix": ["x", "y", "z"]},
+            {"set": "bottom_clamp", "fix": ["x", "z"]},
+            {"set": "symmetry_x", "fix": ["x"]},
+            {"set": "symmetry_z", "fix": ["z"]},
+        ],
+        "stage": [
+            {"name": "prestretch", "increments": 4, "voltage_V": 0.0, "boundary": [
+                {"set": "bottom_clamp", "rigid": ["y"], "displacement_mm": {"y": -5.0}}]},
+            {"name": "voltage", "increments": 2, "voltage_V": 4000.0, "boundary": [
+                {"set": "bottom_clamp", "rigid": ["y"], "hold": ["y"]}]},
+        ],
+        "point": [{"name": "clamp", "at_mm": [30.0, 0.0, 0.0]}],
+        "reaction": [{"name": "clamp_force", "set": "bottom_clamp", "component": "y"}],
+        "solver": TIGHT,
+    }  # fmt: skip
+    res = solve_case(case)
+    assert res["status"] == ref["status"] == "completed", res["message"]
+    rows = [s for s in res["steps"] if s["stage"] == 2 or s["load_factor"] == 1.0]
+    assert len(rows) == len(ref["steps"]) == 3
+    for got, want in zip(rows, ref["steps"], strict=True):
+        assert got["voltage_V"] == want["voltage_V"]
+        assert (H - got["clamp_uy_mm"]) / H == pytest.approx(want["stretch_vertical"], rel=1e-9)
+        assert abs(4 * got["clamp_force_N"]) == pytest.approx(want["dead_load_N"], rel=1e-9)
+    # the dead load is held: the clamp force is the same at every voltage
+    f = [r["clamp_force_N"] for r in rows]
+    assert f[1] == pytest.approx(f[0], rel=1e-9) and f[2] == pytest.approx(f[0], rel=1e-9)
+    assert ref["steps"][-1]["stretch_vertical"] > ref["steps"][0]["stretch_vertical"] + 0.05
+
+
+def test_hold_and_rigid_are_checked():
+    base = {"problem": "mesh", "geometry": {"mesh_file": "x.msh"}, "regions": {"a": {}}}
+    with pytest.raises(CaseError, match="hold takes the reaction of a previous stage"):
+        parse_case({**base, "boundary": [{"set": "s", "hold": ["y"]}]})
+    with pytest.raises(CaseError, match="the first stage has none"):
+        parse_case({**base, "stage": [{"name": "a", "boundary": [{"set": "s", "hold": ["y"]}]}]})
+    with pytest.raises(CaseError, match="more than one condition"):
+        parse_case({**base, "boundary": [{"set": "s", "fix": ["y"], "force_N": {"y": 1.0}}]})
