@@ -253,3 +253,35 @@ def test_bilayer_charge_control_reaches_the_voltage_controlled_state():
     assert b["voltage_V"] == pytest.approx(3000.0, rel=1e-7)
     assert b["tip_uz_mm"] == pytest.approx(a["tip_uz_mm"], rel=1e-6)
     assert b["charge_C"] == pytest.approx(Q, rel=1e-9)
+
+
+def test_staged_potential_case_ends_where_one_ramp_ends(tmp_path):
+    """Stretch, then the voltage, on electrodes: the same state (and charge) as one ramp of
+    both, as a path-independent hyperelastic equilibrium must be."""
+    m = box_mesh("hexahedron20", n=(4, 1, 2), size=(10.0, 2.0, 0.5))
+    surfaces = {name: faces_on(m, fn) for name, fn in {
+        "base": lambda x, y, z: np.isclose(z, 0.0), "lid": lambda x, y, z: np.isclose(z, 0.5),
+        "left": lambda x, y, z: np.isclose(x, 0.0), "right": lambda x, y, z: np.isclose(x, 10.0),
+    }.items()}  # fmt: skip
+    write_gmsh(tmp_path / "block.msh", m, surfaces)
+    pull = {"set": "right", "displacement_mm": {"x": 1.0}}
+    base = {
+        "problem": "mesh", "geometry": {"mesh_file": str(tmp_path / "block.msh")},
+        "regions": {"bottom": {"material": "silicone"}, "top": {"material": "silicone"}},
+        "boundary": [{"set": "left", "fix": ["x", "y", "z"]}],
+        "electric": {"model": "potential"},
+        "electrode": [{"set": "lid", "voltage": "applied"}, {"set": "base", "voltage_V": 0.0}],
+        "point": [{"name": "mid", "at_mm": [5.0, 1.0, 0.5]}],
+        "solver": {"rtol": 1e-11, "utol": 1e-10},
+    }  # fmt: skip
+    one = solve_case({**base, "boundary": base["boundary"] + [pull],
+                      "loading": {"voltage_V": 3000.0, "increments": 3}})  # fmt: skip
+    staged = solve_case({**base, "stage": [
+        {"name": "pre", "increments": 2, "boundary": [pull]},
+        {"name": "volt", "increments": 3, "voltage_V": 3000.0, "boundary": [pull]},
+    ]})  # fmt: skip
+    a, b = one["steps"][-1], staged["steps"][-1]
+    assert b["voltage_V"] == a["voltage_V"] == 3000.0
+    for key in ("mid_ux_mm", "mid_uz_mm", "charge_C"):
+        assert b[key] == pytest.approx(a[key], rel=1e-8, abs=1e-12), key
+    assert a["charge_C"] > 0 and abs(a["mid_uz_mm"]) > 1e-4  # charged and deformed
