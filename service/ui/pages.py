@@ -80,8 +80,15 @@ def _case_summary(case: dict[str, Any]) -> str:
     """One line: the problem and what a reader looks for first."""
     bits = [str(case.get("problem", "?"))]
     load = case.get("loading") or {}
-    if "voltage_V" in load:
+    if load.get("charge_C") is not None:
+        bits.append(f"{load['charge_C']:g} C")
+    elif "voltage_V" in load:
         bits.append(f"{load['voltage_V']:g} V")
+    if (case.get("electric") or {}).get("model") == "potential":
+        bits.append("potential model")
+    length = (case.get("geometry") or {}).get("electrode_length_mm")
+    if length is not None:
+        bits.append(f"electrodes to {length:g} mm")
     if "stretch" in load:
         bits.append(f"stretch {load['stretch']:g}")
     if load.get("tip"):

@@ -406,3 +406,15 @@ def test_new_pages_are_in_the_nav_and_behind_the_token(make_client):
         r = c.get(path)
         assert r.status_code == 200 and f'href="{path}" aria-current="page"' in r.text
     assert c.get("/ui/optimizations/nope").status_code == 404
+
+
+def test_case_summary_names_the_electric_model_and_the_drive():
+    from service.ui.pages import _case_summary
+
+    load = {"voltage_V": 4000.0, "charge_C": 2e-7, "tip": "free"}
+    line = _case_summary({"problem": "bilayer", "electric": {"model": "potential"},
+                          "geometry": {"electrode_length_mm": 50.0}, "loading": load})  # fmt: skip
+    assert line.startswith("bilayer, 2e-07 C, potential model, electrodes to 50 mm, free tip")
+    assert "4000" not in line  # charge control: the voltage is an output, not the load
+    nominal = _case_summary({"problem": "bilayer", "loading": {"voltage_V": 4000.0}})
+    assert nominal == "bilayer, 4000 V"
