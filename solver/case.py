@@ -161,6 +161,17 @@ class ElectricSpec(_Spec):
     )
 
 
+ChargeDrive = Annotated[
+    float | None,
+    Field(
+        gt=0.0,
+        le=1.0,
+        description="potential model: drive the case by this charge (C) on the applied "
+        "electrode, ramped from 0; loading.voltage_V is then ignored and the voltage is an output",
+    ),
+]
+
+
 def check_charge_control(case) -> None:
     """``loading.charge_C`` needs the potential model (it then replaces ``loading.voltage_V``,
     which is ignored: a resolved case carries both, so they cannot be exclusive)."""
@@ -211,13 +222,7 @@ class BilayerLoading(_Spec):
     voltage_V: float = Field(4000.0, ge=0.0, le=1e6)
     increments: int = Field(4, ge=1, le=1000)
     tip: Literal["free", "blocked"] = "free"
-    charge_C: float | None = Field(
-        None,
-        gt=0.0,
-        le=1.0,
-        description="potential model: drive the case by this charge on the applied electrode "
-        "(ramped from 0); loading.voltage_V is then ignored and the voltage is an output",
-    )
+    charge_C: ChargeDrive = None
 
 
 class BilayerCase(_Spec):
@@ -445,13 +450,7 @@ class ReactionSpec(_Spec):
 class MeshLoading(_Spec):
     voltage_V: float = Field(0.0, ge=0.0, le=1e6, description="0: a mechanical case")
     increments: int = Field(4, ge=1, le=1000)
-    charge_C: float | None = Field(
-        None,
-        gt=0.0,
-        le=1.0,
-        description="potential model: drive the case by this charge on the applied electrode "
-        "(ramped from 0); loading.voltage_V is then ignored and the voltage is an output",
-    )
+    charge_C: ChargeDrive = None
 
 
 class MeshOptions(_Spec):
@@ -555,13 +554,7 @@ class FilmPrestretch(_Spec):
 class FilmLoading(_Spec):
     voltage_V: float = Field(10000.0, ge=0.0, le=1e7)
     increments: int = Field(10, ge=1, le=1000)
-    charge_C: float | None = Field(
-        None,
-        gt=0.0,
-        le=1.0,
-        description="potential model: drive the case by this charge on the applied electrode "
-        "(ramped from 0); loading.voltage_V is then ignored and the voltage is an output",
-    )
+    charge_C: ChargeDrive = None
 
 
 class FilmCase(_SingleLayerCase):

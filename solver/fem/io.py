@@ -75,6 +75,23 @@ def _numpy_to_json(obj: Any) -> Any:
     raise TypeError(f"{type(obj).__name__} is not JSON-serializable")
 
 
+def _per_step_fields(kind: str, given, n_steps: int, n_items: int, what: str) -> dict:
+    """Validated per-step fields: name -> array (n_steps, n_items, ...)."""
+    out = {}
+    for name, v in given.items():
+        _check_name(kind, name)
+        if name == "displacement_mm":
+            raise ValueError(f"{kind} name 'displacement_mm' is reserved")
+        v = np.asarray(v)
+        if v.ndim < 2 or v.shape[:2] != (n_steps, n_items):
+            raise ValueError(
+                f"{kind} {name!r} must have shape (n_steps={n_steps}, "
+                f"{what}={n_items}, ...), got {v.shape}"
+            )
+        out[name] = v
+    return out
+
+
 def _validate(mesh: Mesh, displacement_mm, step_values, element_fields, attrs, node_fields=None):
     if mesh.cell_type not in XDMF_TOPOLOGY:
         raise ValueError(
@@ -93,30 +110,11 @@ def _validate(mesh: Mesh, displacement_mm, step_values, element_fields, attrs, n
         if v.shape != (n_steps,):
             raise ValueError(f"step value {name!r} must have shape ({n_steps},), got {v.shape}")
         steps[name] = v
-    fields = {}
-    for name, v in element_fields.items():
-        _check_name("element field", name)
-        if name == "displacement_mm":
-            raise ValueError("element field name 'displacement_mm' is reserved")
-        v = np.asarray(v)
-        if v.ndim < 2 or v.shape[:2] != (n_steps, mesh.n_elements):
-            raise ValueError(
-                f"element field {name!r} must have shape (n_steps={n_steps}, "
-                f"n_elem={mesh.n_elements}, ...), got {v.shape}"
-            )
-        fields[name] = v
-    nodal = {}
-    for name, v in (node_fields or {}).items():
-        _check_name("node field", name)
-        if name == "displacement_mm" or name in fields:
-            raise ValueError(f"node field name {name!r} is taken")
-        v = np.asarray(v)
-        if v.ndim < 2 or v.shape[:2] != (n_steps, mesh.n_nodes):
-            raise ValueError(
-                f"node field {name!r} must have shape (n_steps={n_steps}, "
-                f"n_nodes={mesh.n_nodes}, ...), got {v.shape}"
-            )
-        nodal[name] = v
+    fields = _per_step_fields("element field", element_fields, n_steps, mesh.n_elements, "n_elem")
+    nodal = _per_step_fields("node field", node_fields or {}, n_steps, mesh.n_nodes, "n_nodes")
+    taken = set(fields) & set(nodal)
+    if taken:
+        raise ValueError(f"field name(s) {sorted(taken)} are both element and node fields")
     for name in mesh.regions:
         _check_name("region", name)
     encoded = {}
