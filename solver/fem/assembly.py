@@ -100,6 +100,8 @@ class Assembler:
         n = self.mesh.n_nodes
         u = np.asarray(u)
         if u.ndim == 2:
+            if self.potential:
+                raise ValueError("the potential formulation needs the flat state (ndof,)")
             return u, None
         disp = u[: 3 * n].reshape(n, 3)
         if not self.potential:
