@@ -8,6 +8,10 @@ Which plots appear depends on what the study's cases are:
 - bilayer with three or more fibre angles: ``tip-deflection-vs-angle.png`` and/or
   ``blocking-force-vs-angle.png`` at each case's highest reported voltage (no-fibre cases as
   dashed horizontal lines);
+- bilayer with three or more electrode lengths (``geometry.electrode_length_mm``, absent =
+  the whole length): ``tip-deflection-vs-electrode-length.png`` and/or
+  ``blocking-force-vs-electrode-length.png`` at each case's highest reported voltage, one
+  line per fibre angle (and electric model, when both occur);
 - pure shear: ``pure-shear-stretch-vs-voltage.png``;
 - tensile: ``tensile-stress-vs-stretch.png``, one panel per angle: the FE gauge stress beside
   the exact homogeneous uniaxial state and the paper's Eq. 47 (from ``solver.homogeneous``;
@@ -48,8 +52,9 @@ def angle_label(angle: float | None) -> str:
     return f"{a}°" if angle in (0.0, 90.0) else f"±{a}°"
 
 
-def _legend(o: CaseOutcome, varying: dict[str, str]) -> str:
-    """The fibre angle, plus any other varying parameter where it differs from the usual."""
+def _legend(o: CaseOutcome, varying: dict[str, str | None]) -> str:
+    """The fibre angle, plus any other varying parameter where it differs from the usual
+    (every case shows a swept parameter that has no usual value)."""
     bits = [angle_label(fibre_angle(o.case))]
     for p, usual in varying.items():
         if p not in ANGLE_PATHS and p != "loading.tip" and repr(o.params.get(p)) != usual:
@@ -57,14 +62,18 @@ def _legend(o: CaseOutcome, varying: dict[str, str]) -> str:
     return ", ".join(bits)
 
 
-def _varying(outcomes: list[CaseOutcome]) -> dict[str, str]:
-    """The parameters that differ among the outcomes -> their most common value (repr)."""
+def _varying(outcomes: list[CaseOutcome]) -> dict[str, str | None]:
+    """The parameters that differ among the outcomes -> their most common value (repr), or
+    None for a swept axis (more than two values, none more common than the others)."""
     paths = list(dict.fromkeys(p for o in outcomes for p in o.params))
-    out = {}
+    out: dict[str, str | None] = {}
     for p in paths:
         values = [repr(o.params.get(p)) for o in outcomes]
-        if len(set(values)) > 1:
-            out[p] = max(values, key=values.count)
+        distinct = set(values)
+        if len(distinct) > 1:
+            usual = max(values, key=values.count)
+            swept = len(distinct) > 2 and values.count(usual) == len(values) // len(distinct)
+            out[p] = None if swept else usual
     return out
 
 
@@ -147,6 +156,42 @@ def _vs_angle(ax, outcomes, y, scale) -> int:
     ax.legend(fontsize="small")
     ax.set_title(f"at {', '.join(f'{v / 1000:g}' for v in volts)} kV", fontsize="medium")
     return len(pts)
+
+
+def electrode_length(case: Any) -> float | None:
+    """A bilayer's electrode length (mm): absent means the whole length."""
+    g = getattr(case, "geometry", None)
+    if g is None or not hasattr(g, "electrode_length_mm"):
+        return None
+    return g.electrode_length_mm if g.electrode_length_mm is not None else g.length_mm
+
+
+def _vs_electrode(ax, outcomes, y, scale) -> int:
+    """y at each case's highest voltage against the electrode length, a line per fibre angle
+    (and per electric model when the outcomes have both)."""
+    models = {getattr(o.case, "electric", None) and o.case.electric.model for o in outcomes}
+    series: dict[str, list[tuple[float, float, float]]] = {}
+    for o in outcomes:
+        xs, ys = _series(o, "voltage_V", y, scale)
+        le = electrode_length(o.case)
+        if len(xs) and le is not None:
+            label = angle_label(fibre_angle(o.case))
+            if len(models) > 1:
+                label += f", {o.case.electric.model}"
+            series.setdefault(label, []).append((le, xs[-1], ys[-1]))
+    if max((len({p[0] for p in pts}) for pts in series.values()), default=0) < 3:
+        return 0
+    volts = sorted({round(v) for pts in series.values() for _, v, _ in pts})
+    for label, pts in sorted(series.items()):
+        pts.sort()
+        ax.plot([p[0] for p in pts], [p[2] for p in pts], "-o", ms=4, label=label)
+    ax.set_xlabel("electrode length from the clamp (mm)")
+    ax.set_ylabel("blocking force (mN)" if y == "blocking_force_N" else "tip deflection u_z (mm)")
+    ax.set_xlim(left=0.0)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize="small")
+    ax.set_title(f"at {', '.join(f'{v / 1000:g}' for v in volts)} kV", fontsize="medium")
+    return sum(len(p) for p in series.values())
 
 
 def _tensile_overlay(ax, o: CaseOutcome, stretch_max: float, color) -> bool:
@@ -429,6 +474,16 @@ def write_plots(outcomes: Iterable[CaseOutcome], out_dir: str | Path, name: str 
             "blocking-force-vs-angle",
             "blocking force against fibre angle",
             lambda ax: _vs_angle(ax, blocked, "blocking_force_N", 1e3),
+        ),
+        (
+            "tip-deflection-vs-electrode-length",
+            "free bilayer: tip deflection against electrode coverage",
+            lambda ax: _vs_electrode(ax, free, "tip_uz_mm", 1.0),
+        ),
+        (
+            "blocking-force-vs-electrode-length",
+            "blocked bilayer: blocking force against electrode coverage",
+            lambda ax: _vs_electrode(ax, blocked, "blocking_force_N", 1e3),
         ),
         ("pure-shear-stretch-vs-voltage", "VHB 4905 pure shear under a dead load", stretch),
         ("tensile-stress-vs-stretch", "tensile tests of the fibre specimens", tensile),

@@ -14,6 +14,7 @@ SHIPPED = {
     "paper-fig6-9-tensile.toml": 4,
     "fibre-angle-sweep.toml": 19 * 2 + 2,
     "quickstart.toml": 4,
+    "electrode-coverage.toml": 10 * 2,
 }
 
 
