@@ -183,7 +183,7 @@ def report(out: Path) -> None:
                 dofs_potential=p["dofs"],
                 nominal=qn,
                 potential=qp,
-                difference_pct=100.0 * (qp - qn) / abs(qn),
+                difference_pct=100.0 * (abs(qp) - abs(qn)) / abs(qn),
                 charge_C=p["charge_C"],
                 wall_s_nominal=r["wall_s"],
                 wall_s_potential=p["wall_s"],
@@ -205,16 +205,18 @@ def report(out: Path) -> None:
         for (fib, tip), grp in _groups(sel).items():
             finest = {m: max(grp, key=lambda x: x["dofs_potential"])[m] for m in MODELS_COL}
             lines += [
-                f"{fib}, {tip} tip ({grp[0]['quantity']}); change against the finest mesh "
-                f"({max(grp, key=lambda x: x['dofs_potential'])['mesh']}):",
+                f"{fib}, {tip} tip ({grp[0]['quantity']}); differences of magnitudes, "
+                f"|potential| - |nominal| and |value| - |finest| (finest: "
+                f"{max(grp, key=lambda x: x['dofs_potential'])['mesh']}):",
                 "",
                 "| mesh | refinement | DOFs (nominal / potential) | nominal | potential "
-                "| potential - nominal | nominal vs finest | potential vs finest |",
+                "| potential vs nominal | nominal vs finest | potential vs finest |",
                 "|---|---|---|---|---|---|---|---|",
             ]
             for x in grp:
-                dn = 100 * (x["nominal"] - finest["nominal"]) / abs(finest["nominal"])
-                dp = 100 * (x["potential"] - finest["potential"]) / abs(finest["potential"])
+                fn, fp = abs(finest["nominal"]), abs(finest["potential"])
+                dn = 100 * (abs(x["nominal"]) - fn) / fn
+                dp = 100 * (abs(x["potential"]) - fp) / fp
                 lines.append(
                     f"| {x['mesh']} | {x['mesh_name']} | {x['dofs_nominal']} / "
                     f"{x['dofs_potential']} | {x['nominal']:.5g} | {x['potential']:.5g} | "

@@ -172,11 +172,19 @@ def build(case: BilayerCase, symmetric: bool | None = None) -> ProblemSetup:
     )  # fmt: skip
 
 
+ELECTRODED_MIN = 15
+"""Elements along X that the electroded part keeps however short it is (up to half of them):
+it holds the clamp's boundary layer, the electrode edge and the bending; with fewer, a 10 mm
+electrode's tip deflection was 6 % off (docs/electrostatics.md)."""
+
+
 def x_edges(length: float, electrode: float, n: int, grading: float) -> np.ndarray:
     """Element boundaries along X (mm) with a node plane at the electrode edge: the counts
-    of the two parts in proportion to their lengths (at least 2 each), each part graded
-    towards both its ends by ``grading``."""
-    n1 = min(max(2, round(n * electrode / length)), max(n - 2, 2))
+    of the two parts in proportion to their lengths, but at least ``ELECTRODED_MIN`` (at
+    most half of n) in the electroded part and 2 in each; each part graded towards both its
+    ends by ``grading``."""
+    n1 = max(round(n * electrode / length), min(ELECTRODED_MIN, n // 2))
+    n1 = min(max(2, n1), max(n - 2, 2))
     n2 = max(2, n - n1)
     a = graded_coordinates(electrode, n1, grading)
     b = electrode + graded_coordinates(length - electrode, n2, grading)

@@ -77,13 +77,13 @@ def test_half_electrode_in_the_small_deflection_limit_is_three_quarters_of_the_f
     assert half / full == pytest.approx(0.75, abs=0.015)
 
 
-def partial_case(model="potential", angle=90.0, tip="free"):
+def partial_case(model="potential", angle=90.0, electrode=50.0):
     return {
         "problem": "bilayer",
         "active": {"fiber_angle_deg": angle},
-        "geometry": {"electrode_length_mm": 50.0},
+        "geometry": {"electrode_length_mm": electrode},
         "electric": {"model": model},
-        "loading": {"voltage_V": 4000.0, "increments": 4, "tip": tip},
+        "loading": {"voltage_V": 4000.0, "increments": 4, "tip": "free"},
     }
 
 
@@ -104,12 +104,19 @@ def tip_uz(case, mesh=None):
 
 
 @pytest.mark.parametrize(
-    "model", ["potential", pytest.param("nominal_field", marks=pytest.mark.slow)]
+    "model, electrode",
+    [
+        ("potential", 10.0),
+        pytest.param("nominal_field", 10.0, marks=pytest.mark.slow),
+        pytest.param("potential", 50.0, marks=pytest.mark.slow),
+    ],
 )
-def test_partial_electrode_default_mesh_within_1_percent_of_twice_as_fine_along_x(model):
+def test_partial_electrode_default_mesh_within_1_percent_of_twice_as_fine_along_x(model, electrode):
     """Each part of the strip is graded towards both its ends, so 2x along X also halves the
-    elements at the electrode edge; the default is within 1 % of the finer mesh."""
-    case = partial_case(model)
+    elements at the electrode edge; the default is within 1 % of the finer mesh. A 10 mm
+    electrode is the hard case: with elements in proportion to the lengths (3 of 30) it was
+    5 % off the finer mesh; the electroded part now keeps at least 15."""
+    case = partial_case(model, electrode=electrode)
     assert tip_uz(case) == pytest.approx(tip_uz(case, scaled(case, length=2)), rel=0.01)
 
 
@@ -121,3 +128,43 @@ def test_partial_electrode_default_mesh_within_1_percent_of_a_fine_mesh(model):
     case = partial_case(model, angle=None)
     fine = scaled(case, length=4, layers=2)
     assert tip_uz(case) == pytest.approx(tip_uz(case, fine), rel=0.01)
+
+
+def test_electrode_length_plots_put_the_electrode_length_on_the_x_axis(tmp_path):
+    """The study's plots: the value at the highest voltage against the electrode length (an
+    absent length is the whole strip), one line per fibre angle; hand-written results."""
+    from matplotlib.figure import Figure
+
+    from solver.case import case_hash
+    from studies.plots import _vs_electrode, write_plots
+    from studies.store import CaseOutcome
+
+    outcomes = []
+    for le in (20.0, 60.0, None):
+        scale = (le or L_MM) / L_MM
+        for tip in ("free", "blocked"):
+            case = parse_case(
+                {
+                    "problem": "bilayer",
+                    "active": {"fiber_angle_deg": 90.0},
+                    "geometry": {"electrode_length_mm": le},
+                    "loading": {"tip": tip},
+                }
+            )
+            key = "tip_uz_mm" if tip == "free" else "blocking_force_N"
+            steps = [{"voltage_V": 1e3 * i, key: -1.0 * i * i * scale} for i in (1, 2, 3, 4)]
+            result = {"status": "completed", "message": "", "steps": steps, "provenance": {}}
+            params = {"geometry.electrode_length_mm": le, "loading.tip": tip}
+            outcomes.append(CaseOutcome(f"{le} {tip}", params, case, case_hash(case), result))
+    written = {p.name for p in write_plots(outcomes, tmp_path)}
+    assert {
+        "tip-deflection-vs-electrode-length.png",
+        "blocking-force-vs-electrode-length.png",
+    } <= written
+    ax = Figure().add_subplot()
+    free = [o for o in outcomes if o.case.loading.tip == "free"]
+    assert _vs_electrode(ax, free, "tip_uz_mm", 1.0) == 3
+    (line,) = ax.get_lines()
+    assert list(line.get_xdata()) == [20.0, 60.0, 100.0]
+    assert list(line.get_ydata()) == pytest.approx([-16 * 0.2, -16 * 0.6, -16.0])
+    assert _vs_electrode(Figure().add_subplot(), free[:2], "tip_uz_mm", 1.0) == 0  # < 3 lengths
