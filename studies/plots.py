@@ -102,9 +102,9 @@ def _series(o: CaseOutcome, x: str, y: str, scale: float = 1.0) -> tuple[np.ndar
 
 
 def _sorted_by_angle(outcomes: list[CaseOutcome]) -> list[CaseOutcome]:
-    def key(o: CaseOutcome) -> tuple[float, str]:
+    def key(o: CaseOutcome) -> tuple[float, float, str]:
         a = fibre_angle(o.case)
-        return (-1.0 if a is None else a, o.label)
+        return (-1.0 if a is None else a, electrode_length(o.case) or 0.0, o.label)
 
     return sorted(outcomes, key=key)
 
