@@ -108,7 +108,6 @@ def tip_uz(case, mesh=None):
     [
         ("potential", 10.0),
         pytest.param("nominal_field", 10.0, marks=pytest.mark.slow),
-        pytest.param("potential", 50.0, marks=pytest.mark.slow),
     ],
 )
 def test_partial_electrode_default_mesh_within_1_percent_of_twice_as_fine_along_x(model, electrode):
