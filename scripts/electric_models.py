@@ -9,7 +9,8 @@ field V / t_a) and ``"potential"`` (Gauss's law solved for the potential):
 - ``edge``: the electrodes end at ``electrode_length_mm`` = 50: the same refinements plus
   4x and 8x along the length (each part is cosine-graded towards both of its ends, so more
   elements along X also refine at the electrode edge), 4x through the layers and combined
-  fine meshes, to find the converged value at the electrode edge.
+  fine meshes, to find the converged value at the electrode edge;
+- ``edge-L`` (e.g. ``edge-10``): electrodes to L mm, the default mesh against 4x along X.
 
 Every run is stored in OUT/runs.json (resumable: a run already stored is not repeated);
 ``--report`` writes OUT/models.csv, OUT/edge.csv and OUT/tables.md (the tables of
@@ -59,6 +60,8 @@ def refinements(default: dict, tip: str, group: str) -> dict[str, dict]:
     }
     if tip == "free":
         out["4x length"] = scaled(length=4)
+    if group.startswith("edge-"):  # other electrode lengths: the default against 4x along X
+        out = {k: v for k, v in out.items() if k in ("default", "4x length")}
     if group == "edge" and tip == "free":
         out |= {
             "8x length": scaled(length=8),
@@ -112,7 +115,7 @@ def jobs_for(groups: list[str], tips: list[str], angles: list, only: list[str], 
 
     jobs = []
     for group in groups:
-        electrode = EDGE_MM if group == "edge" else None
+        electrode = electrode_of(group)
         for tip in tips:
             for angle in angles:
                 base = parse_case(case_of("potential", angle, tip, electrode, volt))
@@ -133,6 +136,13 @@ def jobs_for(groups: list[str], tips: list[str], angles: list, only: list[str], 
                             )
                         )
     return jobs
+
+
+def electrode_of(group: str) -> float | None:
+    """``full``: None (the whole strip); ``edge``: EDGE_MM; ``edge-L``: L mm."""
+    if group == "full":
+        return None
+    return float(group.split("-", 1)[1]) if "-" in group else EDGE_MM
 
 
 def key(r: dict) -> str:
@@ -190,16 +200,19 @@ def report(out: Path) -> None:
             )
         )
     lines = []
-    for group, fname in (("full", "models.csv"), ("edge", "edge.csv")):
+    for fname, prefix in (("models.csv", "full"), ("edge.csv", "edge")):
+        sel = [x for x in rows if x["group"].startswith(prefix)]
+        if sel:
+            buf = [",".join(sel[0])] + [",".join(str(v) for v in x.values()) for x in sel]
+            write_atomic(out / fname, "\n".join(buf) + "\n")
+    groups = sorted({x["group"] for x in rows}, key=lambda g: (g != "full", g != "edge", g))
+    for group in groups:
         sel = [x for x in rows if x["group"] == group]
-        if not sel:
-            continue
-        buf = [",".join(sel[0])] + [",".join(str(v) for v in x.values()) for x in sel]
-        write_atomic(out / fname, "\n".join(buf) + "\n")
+        le = electrode_of(group)
         title = (
             "Fully electroded bilayer at 4 kV"
-            if group == "full"
-            else f"Electrodes to {EDGE_MM:g} mm, at 4 kV"
+            if le is None
+            else f"Electrodes to {le:g} mm, at 4 kV"
         )
         lines += [f"### {title}", ""]
         for (fib, tip), grp in _groups(sel).items():
