@@ -539,7 +539,14 @@ def _adaptive(
             its = res.iterations
             its_since_report += its
             if not res.converged and q_pred is not q:  # retry without the predictor first
-                res = system.newton(q, lam_try)
+                q_start = q
+                if system.potential_moving and lam > 0:
+                    # the free potentials scaled with the electrodes': from the converged
+                    # ones, the first iterate would put the whole jump of the prescribed
+                    # potential into the elements next to the electrodes
+                    q_start = q.copy()
+                    q_start[system.odd] *= lam_try / lam
+                res = system.newton(q_start, lam_try)
                 its_since_report += res.iterations
                 its += res.iterations
             if res.converged:
