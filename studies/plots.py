@@ -477,12 +477,12 @@ def write_plots(outcomes: Iterable[CaseOutcome], out_dir: str | Path, name: str 
         ),
         (
             "tip-deflection-vs-electrode-length",
-            "free bilayer: tip deflection against electrode coverage",
+            "free bilayer: tip deflection",
             lambda ax: _vs_electrode(ax, free, "tip_uz_mm", 1.0),
         ),
         (
             "blocking-force-vs-electrode-length",
-            "blocked bilayer: blocking force against electrode coverage",
+            "blocked bilayer: blocking force",
             lambda ax: _vs_electrode(ax, blocked, "blocking_force_N", 1e3),
         ),
         ("pure-shear-stretch-vs-voltage", "VHB 4905 pure shear under a dead load", stretch),
