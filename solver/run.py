@@ -145,10 +145,12 @@ def solve_case(
         "problem": case.problem,
         "mesh": {
             **setup.provenance.get("mesh", {}),
-            "cell_type": setup.mesh.cell_type,
+            "cell_type": setup.mesh.cell_type
+            if not setup.mesh.mixed
+            else "+".join(setup.mesh.cell_types),
             "nodes": setup.mesh.n_nodes,
             "elements": setup.mesh.n_elements,
-            "gauss_points_per_element": int(assembler.dV.shape[1]),
+            "gauss_points_per_element": assembler.gauss_points_per_element,
         },
         "dofs": assembler.ndof,
         "wall_s": round(wall, 3),

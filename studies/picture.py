@@ -62,27 +62,40 @@ class Picture:
 def boundary_faces(cells: np.ndarray, cell_type: str) -> tuple[np.ndarray, list[np.ndarray]]:
     """The faces that belong to one element only: (element index per face (n_faces,), the
     node indices of each face polygon in order, mid-side nodes included where there are)."""
-    if cell_type not in _TOPOLOGY:
-        raise ValueError(f"cannot draw cell type {cell_type!r}; supported: {', '.join(_TOPOLOGY)}")
-    ncorner, faces, edges = _TOPOLOGY[cell_type]
-    mid = {frozenset(e): ncorner + i for i, e in enumerate(edges)} if edges else None
-    seen: dict[tuple[int, ...], list[tuple[int, int]]] = {}
-    for f, face in enumerate(faces):
-        keys = np.sort(cells[:, face], axis=1)
-        for e, key in enumerate(map(tuple, keys)):
-            seen.setdefault(key, []).append((e, f))
+    return mesh_boundary_faces([(cell_type, cells, np.arange(len(cells)))])
+
+
+def mesh_boundary_faces(blocks) -> tuple[np.ndarray, list[np.ndarray]]:
+    """``boundary_faces`` of the blocks (cell type, cells, element indices) of a mesh, one or
+    several cell types: a face two blocks share (by its corner nodes) is inside."""
+    seen: dict[tuple[int, ...], list[tuple[int, int, int]]] = {}
+    tops = []
+    for b, (cell_type, cells, _els) in enumerate(blocks):
+        if cell_type not in _TOPOLOGY:
+            raise ValueError(
+                f"cannot draw cell type {cell_type!r}; supported: {', '.join(_TOPOLOGY)}"
+            )
+        ncorner, faces, edges = _TOPOLOGY[cell_type]
+        tops.append((faces, {frozenset(e): ncorner + i for i, e in enumerate(edges)} if edges
+                     else None))  # fmt: skip
+        for f, face in enumerate(faces):
+            keys = np.sort(cells[:, face], axis=1)
+            for e, key in enumerate(map(tuple, keys)):
+                seen.setdefault(key, []).append((b, e, f))
     owners, polys = [], []
     for hits in seen.values():
         if len(hits) != 1:
             continue
-        e, f = hits[0]
+        b, e, f = hits[0]
+        cell_type, cells, els = blocks[b]
+        faces, mid = tops[b]
         face = faces[f]
         local: list[int] = []
-        for a, b in zip(face, face[1:] + face[:1], strict=True):
+        for a, c in zip(face, face[1:] + face[:1], strict=True):
             local.append(a)
             if mid is not None:
-                local.append(mid[frozenset((a, b))])
-        owners.append(e)
+                local.append(mid[frozenset((a, c))])
+        owners.append(els[e])
         polys.append(cells[e, local])
     return np.asarray(owners, dtype=int), polys
 
@@ -141,7 +154,7 @@ def render(
         raise ValueError(f"{fields_h5} holds no converged step to draw")
     step = range(len(u))[step]
     x = mesh.points + u[step]
-    owners, polys = boundary_faces(mesh.cells, mesh.cell_type)
+    owners, polys = mesh_boundary_faces(mesh.blocks())
     values, label = _colour_values(data, step, owners, polys, field)
     used = np.unique(np.concatenate(polys))
     lo, hi = x[used].min(axis=0), x[used].max(axis=0)

@@ -39,6 +39,17 @@ class Region:
     field_V_per_mm: np.ndarray  # (3,)
 
 
+def _check_cover(mesh: Mesh, regions: dict[str, Region]) -> None:
+    """Every element in exactly one region."""
+    covered = np.zeros(mesh.n_elements, bool)
+    for name, reg in regions.items():
+        if covered[reg.elements].any():
+            raise ValueError(f"region {name!r} overlaps another region")
+        covered[reg.elements] = True
+    if not covered.all():
+        raise ValueError(f"{int((~covered).sum())} elements belong to no region")
+
+
 class NonPositiveJacobian(ArithmeticError):
     """Some quadrature point has det F <= 0 (an inverted element)."""
 
@@ -55,6 +66,22 @@ class Assembler:
     ):
         self.mesh = mesh
         self.regions = regions
+        self.potential_scale = potential_scale_V
+        self.ndof = (4 if self.potential else 3) * mesh.n_nodes
+        _check_cover(mesh, regions)
+        self.parts: list[tuple[Assembler, np.ndarray]] = []
+        if mesh.mixed:  # one assembler per cell type, on the same (global) nodes
+            for sub, els in mesh.part_meshes():
+                regs = {}
+                for name, reg in regions.items():
+                    inside = reg.elements[(reg.elements >= els[0]) & (reg.elements <= els[-1])]
+                    if len(inside):
+                        regs[name] = Region(inside - els[0], reg.material, reg.field_V_per_mm)
+                self.parts.append(
+                    (Assembler(sub, regs, quad_order, potential_scale_V), els)
+                )
+            self.edof = [a.edof for a, _ in self.parts]
+            return
         elem = element_for(mesh.cell_type)
         xi, w = elem.rule(quad_order)
         _, dNdxi = elem.shape(xi)  # (nq, nn, 3)
@@ -74,20 +101,24 @@ class Assembler:
             (self.dNdX * self.dV[:, :, None, None]).transpose(0, 2, 1, 3).reshape(ne_, nn_, 3 * nq_)
         )
         self.nn = elem.n_nodes
-        self.potential_scale = potential_scale_V
-        self.ndof = (4 if self.potential else 3) * mesh.n_nodes
         self.edof = (3 * mesh.cells[:, :, None] + np.arange(3)).reshape(len(mesh.cells), -1)
         if self.potential:  # element dofs: (a, i) displacements, then the potentials
             self.edof = np.hstack([self.edof, 3 * mesh.n_nodes + mesh.cells])
             if any(np.any(r.field_V_per_mm) for r in regions.values()):
                 raise ValueError("the potential formulation takes no nominal region fields")
-        covered = np.zeros(mesh.n_elements, bool)
-        for name, reg in regions.items():
-            if covered[reg.elements].any():
-                raise ValueError(f"region {name!r} overlaps another region")
-            covered[reg.elements] = True
-        if not covered.all():
-            raise ValueError(f"{int((~covered).sum())} elements belong to no region")
+
+    def volume_mm3(self) -> float:
+        """The reference volume of the mesh, mm^3 (the quadrature's)."""
+        if self.parts:
+            return sum(a.volume_mm3() for a, _ in self.parts)
+        return float(self.dV.sum())
+
+    @property
+    def gauss_points_per_element(self) -> int | dict[str, int]:
+        """Quadrature points per element (per cell type for a mixed mesh)."""
+        if self.parts:
+            return {a.mesh.cell_type: int(a.dV.shape[1]) for a, _ in self.parts}
+        return int(self.dV.shape[1])
 
     @property
     def potential(self) -> bool:
@@ -143,7 +174,21 @@ class Assembler:
         # a trial Newton state far from equilibrium may overflow the fibre exponential: the
         # caller sees the non-finite residual and cuts the step back, so no warning is due
         with np.errstate(over="ignore", invalid="ignore"):
+            if self.parts:
+                return self._assemble_parts(u, field_scale, tangent, forces)
             return self._assemble(u, field_scale, tangent, forces)
+
+    def _assemble_parts(self, u, field_scale: float, tangent: bool, forces: bool):
+        """A mixed mesh: the parts' forces summed; the element matrices a list per part."""
+        r = r_abs = None
+        Ke = []
+        for a, _els in self.parts:
+            r_k, ra_k, K_k = a._assemble(u, field_scale, tangent, forces)
+            if forces:
+                r = r_k if r is None else r + r_k
+                r_abs = ra_k if r_abs is None else r_abs + ra_k
+            Ke.append(K_k)
+        return r, r_abs, (Ke if tangent else None)
 
     def _assemble(self, u: np.ndarray, field_scale: float, tangent: bool, forces: bool):
         if self.potential:
@@ -240,6 +285,8 @@ class Assembler:
 
     def energy(self, u: np.ndarray, field_scale: float) -> float:
         """Total stored (strain + electric) energy, N mm."""
+        if self.parts:
+            return sum(a.energy(u, field_scale) for a, _ in self.parts)
         total = 0.0
         u, phi = self.split(u)
         for _name, reg, els in self._chunks():
@@ -263,6 +310,11 @@ class Assembler:
             "nominal_field_V_per_mm": np.empty((ne, 3)),
             "nominal_displacement_C_per_mm2": np.empty((ne, 3)),
         }
+        if self.parts:
+            for a, els in self.parts:
+                for k, v in a.element_averages(u, field_scale).items():
+                    out[k][els] = v
+            return out
         u, phi = self.split(u)
         for _name, reg, els in self._chunks():
             F = self.deformation_gradient(u, els)
@@ -289,17 +341,21 @@ class SparsePattern:
     Several dofs may share one unknown (a rigid tie).
     """
 
-    def __init__(self, edof: np.ndarray, red: np.ndarray, n_red: int):
-        ne, m = edof.shape
-        rows = red[edof][:, :, None]
-        cols = red[edof][:, None, :]
-        valid = ((rows >= 0) & (cols >= 0)).ravel()
-        key = (
-            np.broadcast_to(rows, (ne, m, m)).ravel() * n_red
-            + np.broadcast_to(cols, (ne, m, m)).ravel()
-        )[valid]
+    def __init__(self, edof, red: np.ndarray, n_red: int):
+        blocks = edof if isinstance(edof, list) else [edof]
+        keys, self.valid = [], []
+        for e in blocks:  # a mixed mesh: one (ne, m) dof array per cell type
+            ne, m = e.shape
+            rows = red[e][:, :, None]
+            cols = red[e][:, None, :]
+            valid = ((rows >= 0) & (cols >= 0)).ravel()
+            keys.append((
+                np.broadcast_to(rows, (ne, m, m)).ravel() * n_red
+                + np.broadcast_to(cols, (ne, m, m)).ravel()
+            )[valid])  # fmt: skip
+            self.valid.append(valid)
+        key = np.concatenate(keys)
         uniq, inv = np.unique(key, return_inverse=True)
-        self.valid = valid
         self.inverse = inv
         self.indices = (uniq % n_red).astype(np.int32)
         row_of = uniq // n_red
@@ -315,7 +371,11 @@ class SparsePattern:
 
     def matrix(self, Ke: np.ndarray, upper: bool = False) -> sp.csr_matrix:
         """The assembled (n, n) CSR matrix, or only its upper triangle (``upper``)."""
-        data = np.bincount(self.inverse, Ke.reshape(-1)[self.valid], minlength=self.nnz)
+        blocks = Ke if isinstance(Ke, list) else [Ke]
+        entries = np.concatenate(
+            [K.reshape(-1)[v] for K, v in zip(blocks, self.valid, strict=True)]
+        )
+        data = np.bincount(self.inverse, entries, minlength=self.nnz)
         if upper:
             return sp.csr_matrix(
                 (data[self.upper], self.upper_indices, self.upper_indptr), shape=(self.n, self.n)

@@ -5,7 +5,10 @@ Layout of ``<name>.h5`` (format ``frde-results``, version ``FORMAT_VERSION``)::
     /                        attrs: frde_format, frde_format_version, and every user attr
                              as a JSON string (``attrs={"case": {...}}`` -> attr "case")
     /mesh/points             (n_nodes, 3) float64, mm
-    /mesh/cells              (n_elem, nn) int64, VTK node order; attr cell_type (meshio name)
+    /mesh/cells              (n_elem, nn) int64, VTK node order; attr cell_type (meshio name);
+                             a mixed mesh: the flat XDMF Mixed array (per cell its XDMF type
+                             id, then its nodes), attr cell_type "mixed", and
+                             /mesh/parts/<cell type> (n_k, nn_k) per block (attr order)
     /mesh/regions/<name>     (k,) int64 element indices
     /mesh/region_id          (n_elem,) int32, only when the regions are disjoint: 1 + index of
                              the region name in sorted order (attr names, JSON), 0 = none
@@ -59,6 +62,11 @@ XDMF_TOPOLOGY = {
     "wedge": "Wedge",
     "wedge15": "Wedge_15",
 }
+XDMF_TYPE_ID = {
+    "tetra": 6, "wedge": 8, "hexahedron": 9, "tetra10": 38, "wedge15": 40,
+    "hexahedron20": 48, "hexahedron27": 50,
+}  # fmt: skip
+"""XDMF's numeric cell types, as a Mixed topology lists them (type, then the nodes)."""
 _XDMF_ATTRIBUTE = {(): "Scalar", (3,): "Vector", (3, 3): "Tensor", (6,): "Tensor6"}
 _RESERVED_ATTR_PREFIX = "frde_"
 
@@ -93,10 +101,9 @@ def _per_step_fields(kind: str, given, n_steps: int, n_items: int, what: str) ->
 
 
 def _validate(mesh: Mesh, displacement_mm, step_values, element_fields, attrs, node_fields=None):
-    if mesh.cell_type not in XDMF_TOPOLOGY:
-        raise ValueError(
-            f"unsupported cell type {mesh.cell_type!r}; supported: {', '.join(XDMF_TOPOLOGY)}"
-        )
+    bad = [t for t in mesh.cell_types if t not in XDMF_TOPOLOGY]
+    if bad:
+        raise ValueError(f"unsupported cell type {bad[0]!r}; supported: {', '.join(XDMF_TOPOLOGY)}")
     u = np.asarray(displacement_mm, dtype=float)
     if u.ndim != 3 or u.shape[1:] != (mesh.n_nodes, 3):
         raise ValueError(
@@ -163,7 +170,13 @@ def _write_hdf5(f: h5py.File, mesh: Mesh, u, steps, fields, attrs, newton, nodal
         f.attrs[key] = value
     g = f.create_group("mesh")
     g.create_dataset("points", data=np.asarray(mesh.points, dtype=float))
-    g.create_dataset("cells", data=np.asarray(mesh.cells, dtype=np.int64))
+    if mesh.mixed:  # XDMF's Mixed topology: per cell its type id, then its nodes
+        g.create_dataset("cells", data=mixed_topology(mesh))
+        for t, c in mesh.parts:
+            g.create_dataset(f"parts/{t}", data=np.asarray(c, dtype=np.int64))
+        g["parts"].attrs["order"] = json.dumps([t for t, _ in mesh.parts])
+    else:
+        g.create_dataset("cells", data=np.asarray(mesh.cells, dtype=np.int64))
     g["cells"].attrs["cell_type"] = mesh.cell_type
     r = g.create_group("regions")
     for name, idx in mesh.regions.items():
@@ -184,6 +197,14 @@ def _write_hdf5(f: h5py.File, mesh: Mesh, u, steps, fields, attrs, newton, nodal
         fl[name].attrs["center"] = "node"
     _write_newton(f.create_group("newton"), newton)
     _write_step_views(f, {"displacement_mm": u, **fields, **nodal})
+
+
+def mixed_topology(mesh: Mesh) -> np.ndarray:
+    """The flat int64 array of an XDMF Mixed topology: for each cell (in element order) its
+    XDMF type id, then its nodes."""
+    return np.concatenate([
+        np.hstack([np.full((len(c), 1), XDMF_TYPE_ID[t]), c]).ravel() for t, c in mesh.parts
+    ]).astype(np.int64)  # fmt: skip
 
 
 def _write_newton(g: h5py.Group, columns: dict[str, np.ndarray]) -> None:
@@ -224,14 +245,15 @@ def _xdmf_tree(
     coll = ET.SubElement(
         domain, "Grid", Name="frde", GridType="Collection", CollectionType="Temporal"
     )
-    cells = np.asarray(mesh.cells, dtype=np.int64)
+    cells = mixed_topology(mesh) if mesh.mixed else np.asarray(mesh.cells, dtype=np.int64)
+    topology = "Mixed" if mesh.mixed else XDMF_TOPOLOGY[mesh.cell_type]
     for k, t in enumerate(times):
         grid = ET.SubElement(coll, "Grid", Name=f"step_{k}", GridType="Uniform")
         ET.SubElement(grid, "Time", Value=repr(float(t)))
         topo = ET.SubElement(
             grid,
             "Topology",
-            TopologyType=XDMF_TOPOLOGY[mesh.cell_type],
+            TopologyType=topology,
             NumberOfElements=str(mesh.n_elements),
         )
         _xdmf_data_item(topo, h5name, "/mesh/cells", cells.shape, cells.dtype)
@@ -361,12 +383,17 @@ def read_results(path: str | os.PathLike) -> dict[str, Any]:
                 f"{path} has format version {version}; this frde reads up to {FORMAT_VERSION}"
             )
         g = f["mesh"]
-        mesh = Mesh(
-            points=g["points"][()],
-            cells=g["cells"][()],
-            cell_type=str(g["cells"].attrs["cell_type"]),
-            regions={name: d[()] for name, d in g["regions"].items()},
-        )
+        regions = {name: d[()] for name, d in g["regions"].items()}
+        if "parts" in g:
+            parts = [(t, g[f"parts/{t}"][()]) for t in json.loads(g["parts"].attrs["order"])]
+            mesh = Mesh.of_parts(g["points"][()], parts, regions)
+        else:
+            mesh = Mesh(
+                points=g["points"][()],
+                cells=g["cells"][()],
+                cell_type=str(g["cells"].attrs["cell_type"]),
+                regions=regions,
+            )
         newton_group = f["newton"]
         order = json.loads(newton_group.attrs["columns"])
         newton = {}

@@ -9,18 +9,38 @@ import numpy as np
 
 @dataclass
 class Mesh:
-    """A single-cell-type mesh.
+    """A mesh of one cell type, or of several (a mixed mesh).
 
     points: (n_nodes, 3) reference coordinates, mm.
-    cells: (n_elem, n_nodes_per_elem) node indices in meshio/VTK order.
-    cell_type: meshio name ("hexahedron", "hexahedron20", "hexahedron27", "tetra", "tetra10").
+    cells: (n_elem, n_nodes_per_elem) node indices in meshio/VTK order (None when mixed).
+    cell_type: meshio name ("hexahedron", "hexahedron20", "hexahedron27", "tetra", "tetra10",
+        "wedge", "wedge15"), or "mixed".
     regions: name -> element indices (e.g. "active", "passive").
+    parts: a mixed mesh's blocks, (cell type, cells) each, its elements numbered block after
+        block; empty for a single cell type. ``Mesh.of_parts`` makes either kind.
     """
 
     points: np.ndarray
-    cells: np.ndarray
+    cells: np.ndarray | None
     cell_type: str
     regions: dict[str, np.ndarray] = field(default_factory=dict)
+    parts: tuple[tuple[str, np.ndarray], ...] = ()
+
+    @classmethod
+    def of_parts(cls, points, parts, regions=None) -> Mesh:
+        """A mesh of the blocks ``parts`` ((cell type, cells) each; a type may not repeat):
+        a single-type mesh for one block, else a mixed one."""
+        parts = tuple((t, np.asarray(c, np.int64)) for t, c in parts if len(c))
+        types = [t for t, _ in parts]
+        if len(set(types)) < len(types):
+            raise ValueError(f"one block per cell type, got {types}")
+        if len(parts) == 1:
+            return cls(points, parts[0][1], parts[0][0], dict(regions or {}))
+        return cls(points, None, "mixed", dict(regions or {}), parts)
+
+    @property
+    def mixed(self) -> bool:
+        return bool(self.parts)
 
     @property
     def n_nodes(self) -> int:
@@ -28,7 +48,45 @@ class Mesh:
 
     @property
     def n_elements(self) -> int:
+        if self.parts:
+            return sum(len(c) for _, c in self.parts)
         return len(self.cells)
+
+    @property
+    def cell_types(self) -> list[str]:
+        """The cell types of the mesh's blocks."""
+        return [t for t, _ in self.parts] if self.parts else [self.cell_type]
+
+    def blocks(self) -> list[tuple[str, np.ndarray, np.ndarray]]:
+        """(cell type, cells, global element indices) of each single-type block."""
+        if not self.parts:
+            return [(self.cell_type, self.cells, np.arange(len(self.cells)))]
+        out, start = [], 0
+        for t, c in self.parts:
+            out.append((t, c, np.arange(start, start + len(c))))
+            start += len(c)
+        return out
+
+    def part_meshes(self) -> list[tuple[Mesh, np.ndarray]]:
+        """Each block as a single-type mesh on the same points (node numbers are global), its
+        regions restricted to it and numbered within it, with its global element indices."""
+        if not self.parts:
+            return [(self, np.arange(self.n_elements))]
+        out = []
+        for t, c, els in self.blocks():
+            local = {
+                name: np.searchsorted(els, idx[(idx >= els[0]) & (idx <= els[-1])])
+                for name, idx in self.regions.items()
+            }
+            out.append((Mesh(self.points, c, t, {k: v for k, v in local.items() if len(v)}), els))
+        return out
+
+    def element_nodes(self, e: int) -> np.ndarray:
+        """The nodes of (global) element ``e``."""
+        for _t, c, els in self.blocks():
+            if els[0] <= e <= els[-1]:
+                return c[e - els[0]]
+        raise IndexError(f"element {e} is not in the mesh ({self.n_elements} elements)")
 
     def nodes_where(self, predicate) -> np.ndarray:
         """Indices of nodes whose coordinates satisfy ``predicate(x, y, z) -> bool array``."""

@@ -6,9 +6,11 @@ already stores every cell type in VTK node order (its gmsh, Abaqus, ... readers 
 connectivity is taken as is.
 
 Cell blocks:
-    All blocks of the volume cell type are concatenated (gmsh writes one block per volume
-    entity). Lower-dimensional blocks (faces, edges, vertices) are dropped. More than one volume
-    cell type, or an unsupported one, is a ValueError that names the types. All points are kept
+    All blocks of a volume cell type are concatenated (gmsh writes one block per volume
+    entity). Lower-dimensional blocks (faces, edges, vertices) are dropped. Several volume cell
+    types make a mixed mesh (``Mesh.parts``: one block per type, in the order of
+    ``SUPPORTED_CELL_TYPES``, elements numbered block after block); an unsupported type is a
+    ValueError that names it. All points are kept
     (also those only used by dropped blocks), so the point numbering never changes.
 
 Regions (element index arrays), read in this order of precedence:
@@ -101,26 +103,25 @@ def from_meshio(m: meshio.Mesh) -> Mesh:
             f"no volume cells in the mesh (found {', '.join(found)}); "
             f"supported: {', '.join(SUPPORTED_CELL_TYPES)}"
         )
-    if len(types) > 1:
+    bad = [t for t in types if t not in SUPPORTED_CELL_TYPES]
+    if bad:
         raise ValueError(
-            f"mixed volume cell types {types}: a Mesh holds a single cell type "
-            f"(one of {', '.join(SUPPORTED_CELL_TYPES)})"
+            f"unsupported volume cell type(s) {bad}; supported: {', '.join(SUPPORTED_CELL_TYPES)}"
         )
-    cell_type = types[0]
-    if cell_type not in SUPPORTED_CELL_TYPES:
-        raise ValueError(
-            f"unsupported volume cell type {cell_type!r}; "
-            f"supported: {', '.join(SUPPORTED_CELL_TYPES)}"
+    # the blocks grouped by cell type, in the order of SUPPORTED_CELL_TYPES: the elements are
+    # numbered block after block in this order (a single type: the file's order)
+    order = [i for t in SUPPORTED_CELL_TYPES for i, b in volume if b.type == t]
+    parts = []
+    for t in [t for t in SUPPORTED_CELL_TYPES if t in types]:
+        cells = np.concatenate(
+            [np.asarray(m.cells[i].data, dtype=np.int64) for i in order if m.cells[i].type == t]
         )
-    blocks = [i for i, _ in volume]
-    cells = np.concatenate([np.asarray(m.cells[i].data, dtype=np.int64) for i in blocks])
-    if cells.shape[1] != NODES_PER_CELL[cell_type]:
-        raise ValueError(
-            f"{cell_type} cells have {cells.shape[1]} nodes, expected {NODES_PER_CELL[cell_type]}"
-        )
-    if cells.size and (cells.min() < 0 or cells.max() >= len(points)):
-        raise ValueError(f"cell connectivity refers to nodes outside 0..{len(points) - 1}")
-    return Mesh(points=points, cells=cells, cell_type=cell_type, regions=_read_regions(m, blocks))
+        if cells.shape[1] != NODES_PER_CELL[t]:
+            raise ValueError(f"{t} cells have {cells.shape[1]} nodes, expected {NODES_PER_CELL[t]}")
+        if cells.size and (cells.min() < 0 or cells.max() >= len(points)):
+            raise ValueError(f"cell connectivity refers to nodes outside 0..{len(points) - 1}")
+        parts.append((t, cells))
+    return Mesh.of_parts(points, parts, _read_regions(m, order))
 
 
 def _block_data(m: meshio.Mesh, key: str, blocks: list[int]) -> np.ndarray:
@@ -193,33 +194,38 @@ def to_meshio(mesh: Mesh, *, gmsh_tags: bool = False) -> meshio.Mesh:
     ``gmsh_tags``: write the disjoint-region tags as ``"gmsh:physical"``/``"gmsh:geometrical"``
     with PhysicalNames in ``field_data`` (for ``.msh``) instead of ``"region"``.
     """
-    if mesh.cell_type not in SUPPORTED_CELL_TYPES:
+    bad = [t for t in mesh.cell_types if t not in SUPPORTED_CELL_TYPES]
+    if bad:
         raise ValueError(
-            f"unsupported cell type {mesh.cell_type!r}; "
-            f"supported: {', '.join(SUPPORTED_CELL_TYPES)}"
+            f"unsupported cell type {bad[0]!r}; supported: {', '.join(SUPPORTED_CELL_TYPES)}"
         )
-    cells = np.asarray(mesh.cells, dtype=np.int64)
     for name in mesh.regions:
         if not name or any(c in name for c in '"\n'):
             raise ValueError(f"region name {name!r} cannot be stored as cell data")
+    ne = mesh.n_elements
+    blocks = mesh.blocks()
+
+    def per_block(values: np.ndarray) -> list[np.ndarray]:  # (ne,) -> one array per block
+        return [values[els] for _t, _c, els in blocks]
+
     tagged = region_tags(mesh) if mesh.regions else None
     cell_data: dict[str, list[np.ndarray]] = {}
     if not (gmsh_tags and tagged is not None):  # gmsh: tags alone suffice for disjoint regions
         for name, idx in mesh.regions.items():
-            flag = np.zeros(len(cells), dtype=np.int32)
+            flag = np.zeros(ne, dtype=np.int32)
             flag[np.asarray(idx, dtype=np.int64)] = 1
-            cell_data[REGION_PREFIX + name] = [flag]
-    tags, names = tagged if tagged is not None else (np.zeros(len(cells), np.int32), {})
+            cell_data[REGION_PREFIX + name] = per_block(flag)
+    tags, names = tagged if tagged is not None else (np.zeros(ne, np.int32), {})
     field_data = {}
     if gmsh_tags:
-        cell_data["gmsh:physical"] = [tags]
-        cell_data["gmsh:geometrical"] = [tags.copy()]
+        cell_data["gmsh:physical"] = per_block(tags)
+        cell_data["gmsh:geometrical"] = per_block(tags.copy())
         field_data = {n: np.array([t, 3]) for n, t in names.items()}
     elif tagged is not None:
-        cell_data["region"] = [tags]
+        cell_data["region"] = per_block(tags)
     return meshio.Mesh(
         np.asarray(mesh.points, dtype=float),
-        [(mesh.cell_type, cells)],
+        [(t, np.asarray(c, dtype=np.int64)) for t, c, _e in blocks],
         cell_data=cell_data,
         field_data=field_data,
     )

@@ -279,8 +279,12 @@ class StageSystem:
         except NonPositiveJacobian:
             return q_
         edof = ctx.assembler.edof
-        Kdu = np.einsum("eij,ej->ei", Ke0, du_p[edof])
-        Kdu = np.bincount(edof.ravel(), Kdu.ravel(), minlength=ctx.ndof)
+        Kdu = np.zeros(ctx.ndof)
+        pairs = zip(edof, Ke0, strict=True) if isinstance(edof, list) else [(edof, Ke0)]
+        for e, K in pairs:  # one block per cell type of a mixed mesh
+            Kdu += np.bincount(
+                e.ravel(), np.einsum("eij,ej->ei", K, du_p[e]).ravel(), minlength=ctx.ndof
+            )
         rhs = dm.reduce(r0 + Kdu) - dm.external_force(lam1)
         dq = self.back_substitute(self.factor(Ke0), -rhs)
         return q_ + dq if np.all(np.isfinite(dq)) else q_

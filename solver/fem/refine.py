@@ -108,18 +108,20 @@ def merge_points(xyz: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
 
 def refine_uniform(mesh: Mesh, sets: dict[str, BoundarySet] | None = None):
     """(refined Mesh, refined boundary sets): 8 children per cell, 4 per face."""
-    if mesh.cell_type not in REFINABLE:
-        raise ValueError(
-            f"uniform refinement needs second-order cells {REFINABLE}, not {mesh.cell_type}"
-        )
-    elem = element_for(mesh.cell_type)
-    X = mesh.points[mesh.cells]  # (ne, nn, 3)
-    kids = _children(mesh.cell_type)
+    bad = [t for t in mesh.cell_types if t not in REFINABLE]
+    if bad:
+        raise ValueError(f"uniform refinement needs second-order cells {REFINABLE}, not {bad}")
     # every child node and child-face node, placed through its parent's shape functions
     blocks: list[np.ndarray] = []  # (..., 3) coordinates, merged below in one pass
-    for xi in kids:
-        N, _ = elem.shape(xi)
-        blocks.append(np.einsum("qa,eai->eqi", N, X))  # (ne, nn, 3)
+    cell_blocks = []  # per cell type: (type, nodes per cell, first block, children)
+    for cell_type, cells, _els in mesh.blocks():
+        elem = element_for(cell_type)
+        X = mesh.points[cells]  # (ne, nn, 3)
+        kids = _children(cell_type)
+        cell_blocks.append((cell_type, elem.n_nodes, len(blocks), len(kids)))
+        for xi in kids:
+            N, _ = elem.shape(xi)
+            blocks.append(np.einsum("qa,eai->eqi", N, X))  # (ne, nn, 3)
     face_blocks: list[tuple[str, str, int, int]] = []  # set, face type, first block, count
     for name, bs in (sets or {}).items():
         for face_type, conn in bs.faces:
@@ -137,9 +139,16 @@ def refine_uniform(mesh: Mesh, sets: dict[str, BoundarySet] | None = None):
                                1e-9 * max(size, 1e-300))  # fmt: skip
     parts = np.split(ids, np.cumsum(sizes)[:-1])
     ids_of = [p.reshape(b.shape[:-1]) for p, b in zip(parts, blocks, strict=True)]
-    cells = np.stack(ids_of[: len(kids)], axis=1).reshape(-1, elem.n_nodes)
+    # each cell's children numbered together, cell types in the mesh's block order: the
+    # children of (global) element e are 8 e .. 8 e + 7
+    cell_parts = [
+        (t, np.stack(ids_of[first : first + k], axis=1).reshape(-1, nn))
+        for t, nn, first, k in cell_blocks
+    ]
+    n_kids = cell_blocks[0][3]
+    assert all(k == n_kids for *_, k in cell_blocks)
     regions = {
-        name: (els[:, None] * len(kids) + np.arange(len(kids))).ravel()
+        name: (els[:, None] * n_kids + np.arange(n_kids)).ravel()
         for name, els in mesh.regions.items()
     }
     new_sets = {name: BoundarySet(np.zeros(0, np.int64)) for name in sets or {}}
@@ -152,4 +161,4 @@ def refine_uniform(mesh: Mesh, sets: dict[str, BoundarySet] | None = None):
     for bs in new_sets.values():
         if bs.faces:
             bs.nodes = np.unique(np.concatenate([c.ravel() for _, c in bs.faces]))
-    return Mesh(points, cells, mesh.cell_type, regions), new_sets
+    return Mesh.of_parts(points, cell_parts, regions), new_sets

@@ -144,31 +144,35 @@ class Actuator:
 def locate(mesh: Mesh, at_mm: np.ndarray, tol: float = 1e-8) -> tuple[int, np.ndarray] | None:
     """(element, shape-function values (nn,)) of the reference point ``at_mm``, or None when
     no element holds it. Candidates by bounding box, then Newton on the element's map."""
-    elem = element_for(mesh.cell_type)
-    X = mesh.points[mesh.cells]
     d = np.linalg.norm(mesh.points - at_mm, axis=1)
     node = int(np.argmin(d))
-    if d[node] <= 1e-12 * max(float(np.abs(mesh.points).max()), 1.0):  # on a node: its value
-        e, a = np.argwhere(mesh.cells == node)[0]
-        return int(e), np.eye(elem.n_nodes)[a]
-    lo, hi = X.min(axis=1), X.max(axis=1)
-    size = np.linalg.norm(hi - lo, axis=1)
-    pad = 1e-6 * size[:, None]
-    cand = np.flatnonzero(((at_mm >= lo - pad) & (at_mm <= hi + pad)).all(axis=1))
-    start = elem.ref_nodes.mean(axis=0)
-    for e in cand:
-        xi = start.copy()
-        for _ in range(30):
-            N, dN = elem.shape(xi[None])
-            r = N[0] @ X[e] - at_mm
-            if np.linalg.norm(r) <= 1e-13 * max(size[e], 1.0):
-                break
-            xi = xi - np.linalg.solve(X[e].T @ dN[0], r)
-        N = elem.shape(xi[None])[0][0]
-        if _inside(mesh.cell_type, xi, tol) and np.linalg.norm(N @ X[e] - at_mm) <= 1e-9 * max(
-            size[e], 1.0
-        ):
-            return int(e), N
+    on_node = d[node] <= 1e-12 * max(float(np.abs(mesh.points).max()), 1.0)
+    for cell_type, cells, els in mesh.blocks():
+        elem = element_for(cell_type)
+        if on_node:  # on a node: its value
+            hit = np.argwhere(cells == node)
+            if len(hit):
+                e, a = hit[0]
+                return int(els[e]), np.eye(elem.n_nodes)[a]
+            continue
+        X = mesh.points[cells]
+        lo, hi = X.min(axis=1), X.max(axis=1)
+        size = np.linalg.norm(hi - lo, axis=1)
+        pad = 1e-6 * size[:, None]
+        cand = np.flatnonzero(((at_mm >= lo - pad) & (at_mm <= hi + pad)).all(axis=1))
+        start = elem.ref_nodes.mean(axis=0)
+        for e in cand:
+            xi = start.copy()
+            for _ in range(30):
+                N, dN = elem.shape(xi[None])
+                r = N[0] @ X[e] - at_mm
+                if np.linalg.norm(r) <= 1e-13 * max(size[e], 1.0):
+                    break
+                xi = xi - np.linalg.solve(X[e].T @ dN[0], r)
+            N = elem.shape(xi[None])[0][0]
+            near = np.linalg.norm(N @ X[e] - at_mm) <= 1e-9 * max(size[e], 1.0)
+            if _inside(cell_type, xi, tol) and near:
+                return int(els[e]), N
     return None
 
 
@@ -401,7 +405,7 @@ def build(a: Actuator) -> ProblemSetup:
                 f"(its box is {lo.round(6).tolist()} .. {hi.round(6).tolist()} mm)"
             )
         e, N = hit
-        points.append((p, mesh.cells[e], N))
+        points.append((p, mesh.element_nodes(e), N))
     reactions = [(r, _set(a, r.set, f"reaction {r.key!r}").nodes) for r in a.reactions]
     V = a.voltage_V
     Q = a.charge_C

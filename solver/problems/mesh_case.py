@@ -120,11 +120,12 @@ def read_actuator_mesh(path: str | Path) -> ActuatorMesh:
     except ValueError as exc:
         raise MeshInputError(f"{name}: {exc}") from None
     sets = _surface_sets(m)
-    used = np.unique(mesh.cells)
+    used = np.unique(np.concatenate([c.ravel() for _t, c, _e in mesh.blocks()]))
     if len(used) < mesh.n_nodes:  # points of no volume cell (gmsh geometry points, ...)
         new = -np.ones(mesh.n_nodes, np.int64)
         new[used] = np.arange(len(used))
-        mesh = Mesh(mesh.points[used], new[mesh.cells], mesh.cell_type, mesh.regions)
+        parts = [(t, new[c]) for t, c, _e in mesh.blocks()]
+        mesh = Mesh.of_parts(mesh.points[used], parts, mesh.regions)
         for bs in sets.values():
             bs.nodes = new[bs.nodes]
             bs.nodes = bs.nodes[bs.nodes >= 0]
@@ -135,18 +136,19 @@ def read_actuator_mesh(path: str | Path) -> ActuatorMesh:
 
 def _check_geometry(mesh: Mesh, name: str) -> None:
     """Inverted or degenerate elements (det dX/dxi <= 0 at a corner or a Gauss point)."""
-    elem = element_for(mesh.cell_type)
-    xi = np.vstack([elem.ref_nodes, elem.rule(None)[0]])
-    _, dN = elem.shape(xi)
-    X = mesh.points[mesh.cells]
-    det = np.linalg.det(np.einsum("eai,qaj->eqij", X, dN))
-    scale = np.abs(det).max(initial=0.0)
-    bad = np.flatnonzero((det <= 1e-12 * scale).any(axis=1))
-    if bad.size:
-        raise MeshInputError(
-            f"{name}: {bad.size} inverted or degenerate {mesh.cell_type} element(s), e.g. "
-            f"{bad[:5].tolist()} (0-based)"
-        )
+    for cell_type, cells, els in mesh.blocks():
+        elem = element_for(cell_type)
+        xi = np.vstack([elem.ref_nodes, elem.rule(None)[0]])
+        _, dN = elem.shape(xi)
+        X = mesh.points[cells]
+        det = np.linalg.det(np.einsum("eai,qaj->eqij", X, dN))
+        scale = np.abs(det).max(initial=0.0)
+        bad = els[np.flatnonzero((det <= 1e-12 * scale).any(axis=1))]
+        if bad.size:
+            raise MeshInputError(
+                f"{name}: {bad.size} inverted or degenerate {cell_type} element(s), e.g. "
+                f"{bad[:5].tolist()} (0-based)"
+            )
 
 
 # --- the problem -------------------------------------------------------------------------
@@ -178,13 +180,15 @@ def build(case: MeshCase, mesh_data: ActuatorMesh | None = None) -> ProblemSetup
         am = ActuatorMesh(fine, sets, am.source, am.sha256)
     mesh, sets, fname = am.mesh, am.sets, Path(am.source).name
     warnings = []
-    if mesh.cell_type in LINEAR_CELL_TYPES:
-        msg = (
-            f"{fname}: first-order {mesh.cell_type} cells lock in bending and near "
-            "incompressibility; use second-order cells (gmsh -order 2) for a trustworthy answer"
-        )
-        log.warning(msg)
-        warnings.append(msg)
+    for cell_type in mesh.cell_types:
+        if cell_type in LINEAR_CELL_TYPES:
+            msg = (
+                f"{fname}: first-order {cell_type} cells lock in bending and near "
+                "incompressibility; use second-order cells (gmsh -order 2) for a trustworthy "
+                "answer"
+            )
+            log.warning(msg)
+            warnings.append(msg)
     groups = sorted(mesh.regions)
     missing = sorted(set(groups) - set(case.regions))
     unknown = sorted(set(case.regions) - set(groups))
@@ -243,9 +247,9 @@ def build(case: MeshCase, mesh_data: ActuatorMesh | None = None) -> ProblemSetup
     if warnings:
         prov["warnings"] = warnings
     rule = case.mesh.integration or DEFAULT_INTEGRATION
-    quad = None
-    if mesh.cell_type.startswith("hexahedron") or mesh.cell_type.startswith("wedge"):
-        quad = 2 if rule == "reduced" else element_for(mesh.cell_type).quad_order
+    # hexahedra and wedges: 2 points per direction for the reduced rule, else their own full
+    # rule; tetrahedra always take their own rule (they ignore the order)
+    quad = 2 if rule == "reduced" else None
     return actuator.build(
         Actuator(mesh, sets, regions, supports, points, reactions, V, case.loading.increments,
                  newton_options(case.solver), quad, prov, source=fname, stages=stages,

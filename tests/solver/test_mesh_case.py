@@ -103,16 +103,35 @@ def _unit_cube_mesh(cell_type: str, tmp_path, distort: bool = True):
             gmsh.model.geo.addPlaneSurface([1], 1)
             gmsh.model.geo.extrude([(2, 1)], 0, 0, 1, numElements=[3], recombine=True)
             gmsh.model.geo.synchronize()
+        if cell_type == "mixed":  # hexahedra (x < 0.5, quads extruded) and wedges beside them
+            gmsh.model.remove()
+            gmsh.model.add("cube")
+            geo = gmsh.model.geo
+            for i, (x, y) in enumerate([(0, 0), (0.5, 0), (1, 0), (1, 1), (0.5, 1), (0, 1)]):
+                geo.addPoint(x, y, 0, 0.3, i + 1)
+            for i, (a, b) in enumerate([(1, 2), (2, 3), (3, 4), (4, 5), (5, 6), (6, 1), (2, 5)]):
+                geo.addLine(a, b, i + 1)
+            geo.addCurveLoop([1, 7, 5, 6], 1)  # x < 0.5
+            geo.addCurveLoop([2, 3, 4, -7], 2)  # x > 0.5
+            geo.addPlaneSurface([1], 1)
+            geo.addPlaneSurface([2], 2)
+            for c, n in [(1, 3), (7, 4), (5, 3), (6, 4)]:
+                geo.mesh.setTransfiniteCurve(c, n)
+            geo.mesh.setTransfiniteSurface(1)
+            geo.mesh.setRecombine(2, 1)
+            geo.extrude([(2, 1), (2, 2)], 0, 0, 1, numElements=[3], recombine=True)
+            geo.synchronize()
         gmsh.model.addPhysicalGroup(3, [v for _, v in gmsh.model.getEntities(3)], name="body")
+        groups: dict[str, list[int]] = {}
         for _, s in gmsh.model.getEntities(2):
             x, y, z = _center(gmsh, s)
-            name = None
             for ax, v in enumerate((x, y, z)):
                 if abs(v) < 1e-9:
-                    name = "xyz"[ax] + "0"
+                    groups.setdefault("xyz"[ax] + "0", []).append(s)
                 elif abs(v - 1) < 1e-9:
-                    name = "xyz"[ax] + "1"
-            gmsh.model.addPhysicalGroup(2, [s], name=name)
+                    groups.setdefault("xyz"[ax] + "1", []).append(s)
+        for name, surfaces in groups.items():
+            gmsh.model.addPhysicalGroup(2, surfaces, name=name)
         gmsh.option.setNumber("Mesh.MeshSizeMax", 0.45)
         gmsh.option.setNumber("Mesh.SecondOrderIncomplete", 1)  # serendipity: wedge15
         gmsh.model.mesh.generate(3)
@@ -128,15 +147,18 @@ def _center(gmsh, s):
     return ((b[0] + b[3]) / 2, (b[1] + b[4]) / 2, (b[2] + b[5]) / 2)
 
 
-@pytest.mark.parametrize("cell_type", ["tetra10", "wedge15"])
+@pytest.mark.parametrize("cell_type", ["tetra10", "wedge15", "mixed"])
 def test_patch_test_homogeneous_stretch_is_reproduced_to_round_off(tmp_path, cell_type):
     """Unstructured second-order cells from gmsh: faces x0, y0, z0 on rollers, x1 pulled:
-    the solution is the homogeneous uniaxial state (solver.homogeneous) at every point."""
+    the solution is the homogeneous uniaxial state (solver.homogeneous) at every point.
+    "mixed": hex20 and wedge15 in one mesh (an extrusion of quads beside triangles)."""
     from solver.homogeneous import uniaxial
 
     path = _unit_cube_mesh(cell_type, tmp_path)
     am = mesh_case.read_actuator_mesh(path)
     assert am.mesh.cell_type == cell_type, am.mesh.cell_type
+    if cell_type == "mixed":
+        assert am.mesh.cell_types == ["hexahedron20", "wedge15"]
     stretch = 1.2
     case = parse_case({
         "problem": "mesh", "geometry": {"mesh_file": str(path)},
@@ -151,7 +173,7 @@ def test_patch_test_homogeneous_stretch_is_reproduced_to_round_off(tmp_path, cel
     })  # fmt: skip
     r = solve_case(case, fields_path=tmp_path / "f.h5")
     assert r["status"] == "completed", r["message"]
-    topology = {"tetra10": "Tetrahedron_10", "wedge15": "Wedge_15"}[cell_type]
+    topology = {"tetra10": "Tetrahedron_10", "wedge15": "Wedge_15", "mixed": "Mixed"}[cell_type]
     assert f'TopologyType="{topology}"' in (tmp_path / "f.xdmf").read_text()
     mat = case.regions["body"].build()
     hom = uniaxial(mat, stretch=[stretch])
@@ -254,7 +276,7 @@ voltage_V = {case["loading"]["voltage_V"]}
     assert case_hash(resolve_case(load_case(folder / "case.toml"))) != h1
 
 
-@pytest.mark.parametrize("cell_type", ["tetra10", "wedge15"])
+@pytest.mark.parametrize("cell_type", ["tetra10", "wedge15", "mixed"])
 def test_uniform_refinement_keeps_geometry_and_the_patch_test(tmp_path, cell_type):
     """Every cell split in eight: the volume and each face set's area are the parent's, the
     node count is that of the halved mesh, and the homogeneous state is still exact."""
@@ -269,13 +291,16 @@ def test_uniform_refinement_keeps_geometry_and_the_patch_test(tmp_path, cell_typ
     law = preset("silicone")
 
     def volume(m):
-        return Assembler(m, {k: Region(v, law, np.zeros(3)) for k, v in m.regions.items()}).dV.sum()
+        regions = {k: Region(v, law, np.zeros(3)) for k, v in m.regions.items()}
+        return Assembler(m, regions).volume_mm3()
 
     assert volume(fine) == pytest.approx(volume(am.mesh), rel=1e-12)
     for name, bs in am.sets.items():
         assert sets[name].area_mm2(fine.points) == pytest.approx(bs.area_mm2(am.mesh.points))
     # no duplicate nodes: every node is used, and shared faces were merged
-    assert len(np.unique(fine.cells)) == fine.n_nodes
+    used = np.unique(np.concatenate([c.ravel() for _t, c, _e in fine.blocks()]))
+    assert len(used) == fine.n_nodes
+    assert fine.cell_types == am.mesh.cell_types
     stretch = 1.15
     case = {
         "problem": "mesh", "geometry": {"mesh_file": str(path)},

@@ -128,10 +128,11 @@ def test_errors_name_the_problem():
     mesh = box_mesh("tetra")
     hexes = box_mesh("hexahedron")
     m = meshio.Mesh(mesh.points, [("tetra", mesh.cells), ("hexahedron", hexes.cells[:1])])
-    with pytest.raises(ValueError, match=r"mixed volume cell types.*hexahedron.*tetra"):
-        from_meshio(m)
+    mixed = from_meshio(m)  # two cell types: a mixed mesh, hexahedra block first
+    assert mixed.mixed and mixed.cell_types == ["hexahedron", "tetra"]
+    assert mixed.n_elements == 1 + len(mesh.cells)
     pyramid = meshio.Mesh(np.zeros((5, 3)), [("pyramid", np.arange(5)[None])])
-    with pytest.raises(ValueError, match="unsupported volume cell type 'pyramid'"):
+    with pytest.raises(ValueError, match=r"unsupported volume cell type\(s\) \['pyramid'\]"):
         from_meshio(pyramid)
     tri = meshio.Mesh(np.zeros((3, 3)), [("triangle", np.arange(3)[None])])
     with pytest.raises(ValueError, match=r"no volume cells.*triangle"):
@@ -188,3 +189,41 @@ def test_reads_gmsh41_physical_groups(tmp_path):
     mesh.regions = {}
     write_mesh(tmp_path / "w.msh", mesh, file_format="gmsh")
     assert_same_mesh(mesh, read_mesh(tmp_path / "w.msh"))
+
+
+def test_mixed_mesh_round_trips_through_meshio_files(tmp_path):
+    """Hexahedra and wedges in one mesh: written (vtu, gmsh) and read back with the same
+    blocks, element order and regions; the results file keeps them too."""
+    from solver.fem.io import read_results, write_results
+
+    hexes = box_mesh("hexahedron20")
+    wedges = box_mesh("wedge15")
+    off = hexes.n_nodes
+    mesh = Mesh.of_parts(
+        np.vstack([hexes.points, wedges.points + [5.0, 0.0, 0.0]]),
+        [("hexahedron20", hexes.cells), ("wedge15", wedges.cells + off)],
+        {"left": np.arange(hexes.n_elements),
+         "right": hexes.n_elements + np.arange(wedges.n_elements)},
+    )  # fmt: skip
+    assert mesh.mixed and mesh.n_elements == hexes.n_elements + wedges.n_elements
+    for name in ("m.vtu", "m.msh"):
+        back = read_mesh(write_mesh_and_path(tmp_path / name, mesh))
+        assert back.cell_types == ["hexahedron20", "wedge15"]
+        for (t1, c1, _), (t2, c2, _) in zip(back.blocks(), mesh.blocks(), strict=True):
+            assert t1 == t2 and np.array_equal(c1, c2)
+        assert {k: v.tolist() for k, v in back.regions.items()} == {
+            k: v.tolist() for k, v in mesh.regions.items()
+        }
+    u = np.zeros((1, mesh.n_nodes, 3))
+    write_results(tmp_path / "r.h5", mesh, displacement_mm=u,
+                  element_fields={"J": np.ones((1, mesh.n_elements))})  # fmt: skip
+    r = read_results(tmp_path / "r.h5")
+    assert r["mesh"].cell_types == mesh.cell_types
+    assert np.array_equal(r["mesh"].element_nodes(mesh.n_elements - 1), mesh.parts[1][1][-1])
+    xdmf = (tmp_path / "r.xdmf").read_text()
+    assert 'TopologyType="Mixed"' in xdmf and f'NumberOfElements="{mesh.n_elements}"' in xdmf
+
+
+def write_mesh_and_path(path, mesh):
+    write_mesh(path, mesh)
+    return path
