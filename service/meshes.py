@@ -1,7 +1,7 @@
 """Uploaded meshes: content-addressed files under ``<data>/meshes``, validated on upload.
 
 A mesh (gmsh ``.msh``, ``.vtu``, ``.vtk``, ``.inp``, ``.med``) must read as a volume mesh frde
-can solve (one supported cell type, no inverted cells); a ``.geo`` must not reach outside gmsh
+can solve (supported cell types, no inverted cells); a ``.geo`` must not reach outside gmsh
 (no ``SystemCall``, ``Include``, ``Merge``, file output...) and must mesh. Each is stored once
 as ``<sha256><suffix>`` with ``<sha256>.json`` beside it (what it holds: cells, regions,
 boundary sets), both written temp-then-rename. Jobs and studies name it by
@@ -127,7 +127,7 @@ def _validate(path: Path, name: str, suffix: str) -> dict[str, Any]:
     m = am.mesh
     return {
         "kind": kind,
-        "cell_type": m.cell_type,
+        "cell_type": "+".join(m.cell_types),
         "elements": int(m.n_elements),
         "nodes": int(m.n_nodes),
         "regions": sorted(m.regions),
