@@ -73,3 +73,24 @@ def test_three_layer_stack(tmp_path):
     assert sorted(r["provenance"]["mesh"]["regions"]) == ["active_90", "active_pm", "passive"]
     uz = [s["tip_uz_mm"] for s in r["steps"]]
     assert uz[-1] < uz[0] < 0  # both driven layers lie above the passive one: it curls down
+
+
+def test_three_layer_stack_with_the_potential(tmp_path):
+    """The stack with its electrodes as boundary sets (the shared middle one internal): the
+    charge is that of two parallel capacitors, 2 eps A V / t (within the thinning's few
+    tenths of a percent), and the tip agrees with the nominal-field case to 0.5 % (the layers
+    hardly bend at 3 kV, so the field stays V / t)."""
+    from solver.material import preset
+
+    folder = EXAMPLES / "three-layer-stack"
+    runs = {}
+    for name in ("stack.toml", "stack-potential.toml"):
+        out = tmp_path / f"{name}.json"
+        frde("solve", name, "--json", str(out), "--quiet", cwd=folder, cache=tmp_path)
+        runs[name] = json.loads(out.read_text())
+    pot, nom = runs["stack-potential.toml"], runs["stack.toml"]
+    assert pot["status"] == "completed", pot["message"]
+    s = pot["steps"][-1]
+    q = 2 * preset("cotton-silicone").eps * 50.0 * 10.0 * 3000.0 / 0.25 * 1e-3
+    assert s["charge_C"] == pytest.approx(q, rel=5e-3) and s["charge_C"] > q
+    assert s["tip_uz_mm"] == pytest.approx(nom["steps"][-1]["tip_uz_mm"], rel=5e-3)

@@ -36,3 +36,8 @@ Physical Volume("active_pm") = {m[1]};
 Physical Volume("active_90") = {t[1]};
 Physical Surface("clamp") = {b[5], m[5], t[5]};
 Physical Surface("tip") = {b[3], m[3], t[3]};
+// the electrode planes (the potential model's [[electrode]] sets; the nominal-field case
+// does not use them): the top of the base, the shared middle plane, the top face
+Physical Surface("bottom_electrode") = {b[0]};
+Physical Surface("middle_electrode") = {m[0]};
+Physical Surface("top_electrode") = {t[0]};
