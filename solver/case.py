@@ -225,7 +225,16 @@ class BilayerLoading(_Spec):
     charge_C: ChargeDrive = None
 
 
-class BilayerCase(_Spec):
+class _ChargeControlled(_Spec):
+    """A case with ``electric`` and ``loading.charge_C``: the two checked together."""
+
+    @model_validator(mode="after")
+    def _charge(self):
+        check_charge_control(self)
+        return self
+
+
+class BilayerCase(_ChargeControlled):
     """Bending actuator: active (electroded) layer on top of a passive layer, clamped at X = 0."""
 
     problem: Literal["bilayer"] = "bilayer"
@@ -236,11 +245,6 @@ class BilayerCase(_Spec):
     electric: ElectricSpec = ElectricSpec()
     mesh: MeshSpec | None = None
     solver: SolverSpec = SolverSpec()
-
-    @model_validator(mode="after")
-    def _charge(self) -> BilayerCase:
-        check_charge_control(self)
-        return self
 
 
 class PureShearGeometry(_Spec):
@@ -557,7 +561,7 @@ class FilmLoading(_Spec):
     charge_C: ChargeDrive = None
 
 
-class FilmCase(_SingleLayerCase):
+class FilmCase(_SingleLayerCase, _ChargeControlled):
     """An equal-biaxial film between compliant electrodes: free, or pre-stretched and held by
     the equal-biaxial dead load of its pre-stretch; a homogeneous patch (pull-in maps)."""
 
@@ -569,11 +573,6 @@ class FilmCase(_SingleLayerCase):
     electric: ElectricSpec = ElectricSpec()
     mesh: MeshSpec | None = None
     solver: SolverSpec = SolverSpec()
-
-    @model_validator(mode="after")
-    def _charge(self) -> FilmCase:
-        check_charge_control(self)
-        return self
 
 
 Case = Annotated[

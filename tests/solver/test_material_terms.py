@@ -34,11 +34,20 @@ def _sym(A):
     return 0.5 * (A + np.swapaxes(A, -1, -2))
 
 
+def _kinematics_of_C(C, E):
+    """The kinematics of a symmetric C itself (the terms use C, J, C^-1 and the invariants,
+    not F), so that finite differences in C carry no square-root round-off."""
+    from solver.material_terms import inverse_symmetric
+
+    I1 = np.trace(C, axis1=-2, axis2=-1)
+    I2 = 0.5 * (I1**2 - (C * C).sum(axis=(-2, -1)))
+    E = np.broadcast_to(E, C.shape[:-1])
+    return Kinematics(None, E, C, np.sqrt(np.linalg.det(C)), inverse_symmetric(C), I1, I2)
+
+
 def _energy_of_C(term, C, E):
-    """W as a function of a symmetric C (F = the symmetric square root of C)."""
-    w, V = np.linalg.eigh(C)
-    F = V @ (np.sqrt(w)[..., None] * np.swapaxes(V, -1, -2))
-    return term.energy(Kinematics.of(F, E))
+    """W as a function of a symmetric C."""
+    return term.energy(_kinematics_of_C(C, E))
 
 
 def _stretched_F():
@@ -64,7 +73,7 @@ def test_stress_is_twice_the_energy_derivative_in_C(name):
         dW = (_energy_of_C(term, k.C + dC, E0) - _energy_of_C(term, k.C - dC, E0)) / (2 * h)
         # dW = S : dC / 2; for i != j the perturbation touches two entries
         expect = S[:, i, j] * (0.5 if i == j else 1.0)
-        assert np.allclose(dW, expect, rtol=1e-6, atol=1e-7 * np.abs(S).max()), name
+        assert np.allclose(dW, expect, rtol=1e-6, atol=1e-9 * np.abs(S).max()), name
 
 
 @pytest.mark.parametrize("name", sorted(TERMS))
@@ -82,9 +91,7 @@ def test_tangent_is_twice_the_stress_derivative_in_C(name):
         dC[i, j] = dC[j, i] = 1.0
 
         def S_at(C):
-            w, V = np.linalg.eigh(C)
-            Fp = V @ (np.sqrt(w)[..., None] * np.swapaxes(V, -1, -2))
-            return term.stress(Kinematics.of(Fp, E0))
+            return term.stress(_kinematics_of_C(C, E0))
 
         dS = (S_at(k.C + h * dC) - S_at(k.C - h * dC)) / (2 * h)
         expect = 0.5 * np.einsum("eijkl,kl->eij", D, dC)
@@ -112,9 +119,7 @@ def test_dielectric_derivatives_in_the_field():
     dC[0, 1] = dC[1, 0] = 1e-6
 
     def D_at(Cm):
-        w, V = np.linalg.eigh(Cm)
-        Fp = V @ (np.sqrt(w)[..., None] * np.swapaxes(V, -1, -2))
-        return el.displacement(Kinematics.of(Fp, E0))
+        return el.displacement(_kinematics_of_C(Cm, E0))
 
     dD = (D_at(C + dC) - D_at(C - dC)) / 2e-6
     expect = -0.5 * (dSdE[:, 0, 1, :] + dSdE[:, 1, 0, :])
