@@ -83,3 +83,24 @@ def box_mesh(cell_type: str, n=(2, 1, 2), size=(1.0, 0.7, 0.3), jitter: float = 
     top = zc > size[2] / 2
     return Mesh(points=points, cells=cells.astype(np.int64), cell_type=cell_type,
                 regions={"bottom": np.flatnonzero(~top), "top": np.flatnonzero(top)})
+
+
+def homogeneous_block(mat, field=(0.0, 0.0, 0.0), n=(2, 2, 1)):
+    """Unit hex20 block (n cells) with mirror planes X=0, Y=0, Z=0 (free elsewhere): its
+    states stay homogeneous. Returns (mesh, assembler, the mirror conditions)."""
+    from solver.fem.assembly import Assembler, Region
+    from solver.fem.constraints import Dirichlet, constant
+    from solver.fem.mesh import layered_box
+
+    xs = [np.linspace(0.0, 1.0, k + 1) for k in n]
+    mesh = layered_box(xs[0], xs[1], [("body", xs[2])], "hexahedron20")
+    asm = Assembler(mesh, {"body": Region(mesh.regions["body"], mat, np.array(field))})
+    mirrors = [
+        Dirichlet(
+            mesh.nodes_where(lambda x, y, z, c=c: np.isclose(mesh.points[:, c], 0)),
+            c,
+            constant(0.0),
+        )
+        for c in range(3)
+    ]
+    return mesh, asm, mirrors

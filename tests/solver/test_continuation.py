@@ -6,29 +6,17 @@ import numpy as np
 import pytest
 
 from solver.case import CaseError, parse_case
-from solver.fem.assembly import Assembler, Region
-from solver.fem.constraints import Dirichlet, constant, ramp
+from solver.fem.constraints import Dirichlet, ramp
 from solver.fem.continuation import ArcLengthSphere
-from solver.fem.mesh import layered_box
 from solver.fem.newton import NewtonOptions, Stage, StageSystem, _Context
 from solver.homogeneous import biaxial_field, pull_in
 from solver.material import FiberDE, preset
 from solver.run import solve_case
+from tests.solver.small_meshes import homogeneous_block
 
 
 def block(mat, field=(0.0, 0.0, 0.0)):
-    xs = np.linspace(0.0, 1.0, 3)
-    mesh = layered_box(xs, xs, [("body", np.linspace(0.0, 1.0, 2))], "hexahedron20")
-    asm = Assembler(mesh, {"body": Region(mesh.regions["body"], mat, np.array(field))})
-    mirrors = [
-        Dirichlet(
-            mesh.nodes_where(lambda x, y, z, c=c: np.isclose(mesh.points[:, c], 0)),
-            c,
-            constant(0.0),
-        )
-        for c in range(3)
-    ]
-    return mesh, asm, mirrors
+    return homogeneous_block(mat, field, n=(2, 2, 1))
 
 
 def stretch_system(opt, stretch=1.6):

@@ -12,6 +12,7 @@ from solver.fem.mesh import graded_coordinates, layered_box
 from solver.fem.newton import NewtonOptions, Stage, extrapolate, solve
 from solver.homogeneous import biaxial_field, pull_in, pure_shear, uniaxial
 from solver.material import FiberDE, preset
+from tests.solver.small_meshes import homogeneous_block
 
 
 def box(n=(2, 2, 2), size=(1.0, 1.0, 1.0), cell_type="hexahedron20", layers=None):
@@ -181,19 +182,6 @@ def test_quadratic_convergence_in_a_large_rotation_step():
             assert b <= 10.0 * a**2, e
 
 
-def homogeneous_block(mat, field=(0.0, 0.0, 0.0), n=(2, 2, 1)):
-    """Unit block with mirror planes X=0, Y=0, Z=0 (free elsewhere): states stay homogeneous."""
-    mesh = box(n)
-    asm = Assembler(mesh, {"body": Region(mesh.regions["body"], mat, np.array(field))})
-    mirrors = [
-        Dirichlet(
-            mesh.nodes_where(lambda x, y, z, c=c: np.isclose(mesh.points[:, c], 0)),
-            c,
-            constant(0.0),
-        )
-        for c in range(3)
-    ]
-    return mesh, asm, mirrors
 
 
 def test_fe_uniaxial_with_fibres_equals_material_point():
