@@ -127,7 +127,7 @@ def _validate(path: Path, name: str, suffix: str) -> dict[str, Any]:
     m = am.mesh
     return {
         "kind": kind,
-        "cell_type": "+".join(m.cell_types),
+        "cell_type": m.type_label,
         "elements": int(m.n_elements),
         "nodes": int(m.n_nodes),
         "regions": sorted(m.regions),

@@ -145,9 +145,7 @@ def solve_case(
         "problem": case.problem,
         "mesh": {
             **setup.provenance.get("mesh", {}),
-            "cell_type": setup.mesh.cell_type
-            if not setup.mesh.mixed
-            else "+".join(setup.mesh.cell_types),
+            "cell_type": setup.mesh.type_label,
             "nodes": setup.mesh.n_nodes,
             "elements": setup.mesh.n_elements,
             "gauss_points_per_element": assembler.gauss_points_per_element,

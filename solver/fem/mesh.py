@@ -57,6 +57,11 @@ class Mesh:
         """The cell types of the mesh's blocks."""
         return [t for t, _ in self.parts] if self.parts else [self.cell_type]
 
+    @property
+    def type_label(self) -> str:
+        """The cell type, or the types of a mixed mesh joined by "+" (for reports)."""
+        return "+".join(self.cell_types)
+
     def blocks(self) -> list[tuple[str, np.ndarray, np.ndarray]]:
         """(cell type, cells, global element indices) of each single-type block."""
         if not self.parts:
