@@ -116,8 +116,9 @@ def test_layout_search_converges_with_more_trials(tmp_path):
 def test_shipped_layout_study_contains_the_uniform_layouts():
     """best-fibre-layout.toml asks what best-blocking-angle.toml asks (same base loading,
     objective and constraint) over 3 to 5 segments; a uniform layout at any angle in
-    [45, 90] (the uniform study's optimum, 90 deg, and every uniform angle that can meet the
-    stroke constraint) is one of its points, and solves the uniform case on the same mesh."""
+    [22.5, 90] (the uniform study's optimum, 90 deg, and every uniform angle that can meet the
+    stroke constraint) is one of its points, and solves the uniform case on the same mesh
+    (also below 37.5 deg, where the default meshes are finer)."""
     lay = parse_study(tomllib.loads((REPO / "studies/best-fibre-layout.toml").read_text()))
     uni = parse_study(tomllib.loads((REPO / "studies/best-blocking-angle.toml").read_text()))
     s_lay, s_uni = search_of(lay), search_of(uni)
@@ -128,7 +129,7 @@ def test_shipped_layout_study_contains_the_uniform_layouts():
     ]
     assert lay.base["loading"] == uni.base["loading"]
     assert 3 <= len(s_lay.variables) - 1 <= 5  # segments between the table's knots
-    for angle in (45.0, 57.5, 75.0, 90.0):
+    for angle in (22.5, 30.0, 45.0, 57.5, 75.0, 90.0):
         assert all(v.low <= angle <= v.high for v in s_lay.variables)
         cases, _ = trial_cases(s_lay, {v.path: angle for v in s_lay.variables})
         ref, _ = trial_cases(s_uni, {"active.fiber_angle_deg": angle})
