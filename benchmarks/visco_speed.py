@@ -34,7 +34,7 @@ def case(kind: str) -> dict:
         c["passive"] = {"branches": BRANCHES}
         c["loading"].update(ramp_s=1.0, hold_s=99.0, increments=30, report_spacing="log")
         if kind == "visco_loose":
-            c["solver"] = {"time_rtol": 1e-4}
+            c["solver"] = {"time_rtol": 1e-2}
     return c
 
 

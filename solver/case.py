@@ -307,7 +307,11 @@ class SolverSpec(_Spec):
         200, ge=1, le=100000, description="arc length: steps per stage before the path stops"
     )
     time_rtol: float = Field(
-        2e-6, gt=0.0, le=1.0, description="time stepping: local error tolerance on Cv per step"
+        7e-4,
+        gt=0.0,
+        le=1.0,
+        description="time stepping: tolerance of the step control (the "
+        "branches' local error relative to the strain and its change in the step)",
     )
     linear: Literal["auto", "direct", "iterative"] = Field(
         "auto",

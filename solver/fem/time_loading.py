@@ -19,10 +19,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-DEFAULT_TIME_RTOL = 2e-6
-"""Default tolerance on the local error estimate of the internal variables Cv per time step
-(absolute on the entries of Cv, which are O(1)): docs/viscoelasticity.md says how it was
-chosen (the film's creep stroke within 0.1 % of the time-converged one)."""
+DEFAULT_TIME_RTOL = 7e-4
+"""Default tolerance of the time step control: the local error of the branches' Cv, weighted
+by their share of the shear modulus, relative to the strain and its change in the step
+(``solver.fem.stepping.time``). docs/viscoelasticity.md says how it was chosen (the film's
+creep stroke and the B3a-size bilayer's tip within 0.1 % of the time-converged answers)."""
 
 LOG_SPAN = 1e-3
 """Log report spacing: the first report at this fraction of the duration."""
@@ -31,8 +32,9 @@ LOG_SPAN = 1e-3
 @dataclass(frozen=True)
 class TimeLoading:
     """lam(t) = interp(t, times_s, factors) over t in [0, times_s[-1]] (s); reports at
-    ``report_times_s`` (increasing, in [0, duration]); ``rtol`` the local error tolerance on
-    Cv per step; ``fixed_step_s``: uniform steps instead of the error control (tests)."""
+    ``report_times_s`` (increasing, in [0, duration]); ``rtol`` the step control's tolerance
+    (``solver.fem.stepping.time``); ``fixed_step_s``: uniform steps instead of the error
+    control (tests)."""
 
     times_s: tuple[float, ...]
     factors: tuple[float, ...]

@@ -195,7 +195,7 @@ def test_delayed_pull_in_ends_with_a_limit_point_in_time():
     from tests.solver.test_viscoelastic import _fold_time_ode
 
     t_fold, lam_star = _fold_time_ode(0.8)
-    case = {**_film_case(0.8, 8.0), "solver": {"time_rtol": 1e-3}}
+    case = {**_film_case(0.8, 8.0), "solver": {"time_rtol": 1e-2}}
     res = solve_case(case)
     assert res["status"] == "limit_point" and "fold reached in time" in res["message"]
     (lp,) = res["limit_points"]
@@ -210,7 +210,7 @@ def test_failed_time_steps_leave_the_history_alone():
     from frde.solver.problems import film
     from frde.solver.run import resolve_case
 
-    case = resolve_case({**_film_case(0.8, 8.0), "solver": {"time_rtol": 1e-3}})
+    case = resolve_case({**_film_case(0.8, 8.0), "solver": {"time_rtol": 1e-2}})
     setup = film.build(case)
     asm = setup.assembler()
     res = solve(asm, setup.stages, setup.options)
@@ -253,7 +253,7 @@ def test_mesh_case_stages_with_duration_carry_the_history(tmp_path):
     from stage to stage."""
     from frde.solver.run import solve_case
 
-    film = {**_film_case(0.5, 1.0), "solver": {"time_rtol": 1e-4}}
+    film = {**_film_case(0.5, 1.0), "solver": {"time_rtol": 1e-2}}
     film["loading"]["increments"] = 2
     V = film["loading"]["voltage_V"]
     one = {**_block_case(tmp_path, film), "loading": film["loading"]}
@@ -273,11 +273,11 @@ def test_mesh_case_stages_with_duration_carry_the_history(tmp_path):
 def test_mesh_case_block_with_the_films_conditions_is_the_film(tmp_path):
     """A 2 x 2 x 1 hex20 block of the film (mirror planes X, Y, Z = 0, free elsewhere, the
     nominal field through the thickness) as a mesh case: the film problem's answer with the
-    same (coarse here, time_rtol 1e-4) steps to 1e-8, and the issue's number at 0+ (the
+    same (coarse here, time_rtol 1e-2) steps to 1e-8, and the issue's number at 0+ (the
     default settings' accuracy in time is the film tests')."""
     from frde.solver.run import solve_case
 
-    film = {**_film_case(0.5, 1.0), "solver": {"time_rtol": 1e-4}}
+    film = {**_film_case(0.5, 1.0), "solver": {"time_rtol": 1e-2}}
     film["loading"]["increments"] = 1
     case = {**_block_case(tmp_path, film), "loading": film["loading"]}
     res = solve_case(case)
@@ -306,7 +306,7 @@ def test_bilayer_in_time_goes_from_the_instantaneous_to_the_relaxed_elastic_answ
     visco = {
         **base, "active": {"branches": branch}, "passive": {"branches": branch},
         "loading": {**base["loading"], "ramp_s": 0.0, "hold_s": 2.0},
-        "solver": {"time_rtol": 1e-4},
+        "solver": {"time_rtol": 1e-2},
     }  # fmt: skip
     K = 100 * 2 * (0.12780 + 0.00139)  # the layers' default bulk modulus, kept
     unrelaxed = {**base, "active": {"c10_MPa": c10_act + mu_b / 2, "bulk_modulus_MPa": K},
@@ -339,7 +339,7 @@ def test_charge_control_in_time_creeps_where_voltage_control_folds():
     from frde.solver.run import solve_case
 
     case = {**_film_case(0.8, 8.0, bulk_ratio=100.0), "electric": {"model": "potential"},
-            "solver": {"time_rtol": 1e-3}}  # fmt: skip
+            "solver": {"time_rtol": 3e-2}}  # fmt: skip
     volt = solve_case(case)
     assert volt["status"] == "limit_point" and volt["limit_points"][0]["kind"] == "fold_in_time"
     first = volt["steps"][0]
@@ -362,7 +362,7 @@ def test_frde_solve_shows_time_and_writes_the_viscous_stretch(tmp_path, capsys):
 
     case = _film_case(0.6, 0.5, bulk_ratio=100.0)
     case["loading"]["increments"] = 2
-    case["solver"] = {"time_rtol": 1e-3}
+    case["solver"] = {"time_rtol": 3e-2}
     path = tmp_path / "case.json"
     path.write_text(json.dumps(case))
     out, h5 = tmp_path / "out.json", tmp_path / "f.h5"

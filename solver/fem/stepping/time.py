@@ -6,12 +6,27 @@ and dt = t_{n+1} - t_n (the assembler's ``dt_s``), and commits the updated histo
 the step is accepted: a failed or rejected step leaves the history as it was.
 
 Step control: a first-order update (Shutov-Landgraf-Ihlemann) has the local error
-dt^2/2 |d2Cv/dt2|; it is estimated from this step's and the previous step's rates of Cv,
-err = dt^2/(dt + dt_prev) |dCv_{n+1}/dt - dCv_n/dt_prev| (max over every entry of every
-quadrature point). A step with err > rtol is rejected and retried with a smaller dt; the next
-dt is dt sqrt(rtol/err) (x 0.9, at most doubled). A step lands on every breakpoint of the
-waveform (the estimate restarts after one, where the rate jumps) and on every report time.
-Without branches err = 0: the steps are the report intervals (time changes nothing).
+dt^2/2 |d2Cv/dt2|, estimated from this step's and the previous step's rates of Cv,
+delta = dt^2/(dt + dt_prev) |dCv_{n+1}/dt - dCv_n/dt_prev| (per entry of every quadrature
+point). It is weighted by the branch's share w_B = mu_B / mu_0 of its region's initial shear
+modulus (the stress error it makes) and measured against the strain it acts on:
+
+    err = max(w_B delta) / (ds + CREEP_SHARE s),   accepted when err <= rtol,
+
+with s = max |Cbar - I| and ds = max |Cbar_{n+1} - Cbar_n| over the points of the regions
+with branches. Under a changing load (a ramp) ds dominates and rtol bounds the error relative
+to the step's change of the state (the lag of the update, which accumulates over the ramp);
+under a held load (creep, relaxation) the term in s does. A rejected step is retried with a
+smaller dt; the next dt is dt (rtol/err)^(1/p) (x 0.9, at most doubled), p = 2 - ds/(ds +
+CREEP_SHARE s) the order of err in dt. A step lands on every breakpoint of the waveform (the
+estimate restarts after one, where the rate jumps) and on every report time (a step that
+would leave a sliver before one is split in two halves instead). Without branches err = 0:
+the steps are the report intervals (time changes nothing).
+
+The predictor extrapolates the converged path in time with 2, 3 or 4 points (linear to
+cubic); the order is picked by the Newton work it has cost so far (``_PredictorChoice``): a
+bending structure converges in fewer tangents from a cubic predictor, a near-incompressible
+film (whose force scale is its first residual) from a linear one.
 
 A step whose Newton solve fails is cut (``NewtonOptions.cut``); when dt falls below
 ``min_increment`` of the stage's duration the stage ends with status ``limit_point`` at that
@@ -36,11 +51,19 @@ log = logging.getLogger("frde.time")
 
 GROW_MAX = 2.0
 SAFETY = 0.9
-TIME_PREDICTOR_POINTS = 2
-"""Converged states (t, q) the predictor extrapolates in time (2: linear; 3, quadratic,
-saved a fifth of the tangents of a bending bilayer but cost the film two thirds more)."""
+TIME_PREDICTOR_POINTS = (2, 3, 4)
+"""Converged states (t, q) the predictor may extrapolate in time (2: linear ... 4: cubic)."""
+PREDICTOR_REPROBE = 25
+"""Every this many steps an order other than the cheapest is tried again."""
 FIRST_STEP_OF_TAU = 0.02
 """The first step, as a fraction of the shortest relaxation time of the mesh's branches."""
+CREEP_SHARE = 0.0114
+"""Step control: the share of the strain s that stands beside its change ds in the error's
+reference, ds + CREEP_SHARE s (see the module doc; with the default rtol it keeps the film's
+creep stroke within 0.1 %, docs/viscoelasticity.md)."""
+STRAIN_FLOOR = 0.1
+"""The strain s of the reference is at least this fraction of the largest one of the stage
+(a structure unloaded while its branches recover)."""
 
 
 def _flat(snap) -> np.ndarray:
@@ -49,6 +72,60 @@ def _flat(snap) -> np.ndarray:
         parts = [_flat(s) for s in snap]
         return np.concatenate(parts) if parts else np.zeros(0)
     return np.concatenate([v.ravel() for v in snap.values()]) if snap else np.zeros(0)
+
+
+def _branch_weights(asm) -> np.ndarray:
+    """Per entry of the flat history (``_flat`` order): the branch's share mu_B / mu_0 of
+    its region's initial shear modulus mu_0 = 2 (c10 + c01) + sum mu_B."""
+    out = []
+    for b in asm.blocks:
+        for name, H in b.history.items():
+            mat = asm.regions[name].material
+            mu0 = mat.shear_modulus + sum(mu for mu, _tau in mat.branches)
+            w = np.array([mu / mu0 for mu, _tau in mat.branches])
+            out.append(np.broadcast_to(w[None, None, :, None, None], H.shape).ravel())
+    return np.concatenate(out) if out else np.zeros(0)
+
+
+def _strain(asm, u) -> np.ndarray:
+    """Cbar - I = J^-2/3 C - I at every quadrature point of the regions with branches, flat;
+    u the full state."""
+    from frde.solver.material_terms import Kinematics
+
+    disp, _ = asm.split(u)
+    out = []
+    for b in asm.blocks:
+        for name, _reg, _sl, els in b.chunks_at():
+            if name in b.history:
+                k = Kinematics.of(b.deformation_gradient(disp, els), None)
+                out.append((k.C * k.expand(k.J ** (-2 / 3)) - np.eye(3)).ravel())
+    return np.concatenate(out) if out else np.zeros(0)
+
+
+class _PredictorChoice:
+    """The extrapolation order in time (points of ``TIME_PREDICTOR_POINTS``) that has cost
+    the least Newton work per step (tangents + residuals / 4, an exponential average); an
+    untried order is tried first, and another one every ``PREDICTOR_REPROBE`` steps."""
+
+    def __init__(self) -> None:
+        self.cost: dict[int, float] = {}
+        self.steps = 0
+
+    def points(self, available: int) -> int:
+        orders = [p for p in TIME_PREDICTOR_POINTS if p <= available]
+        untried = [p for p in orders if p not in self.cost]
+        if untried:
+            return untried[0]
+        self.steps += 1
+        best = min(orders, key=self.cost.__getitem__)
+        if self.steps % PREDICTOR_REPROBE == 0 and len(orders) > 1:
+            others = [p for p in orders if p != best]
+            return others[(self.steps // PREDICTOR_REPROBE) % len(others)]
+        return best
+
+    def record(self, points: int, work: float) -> None:
+        c = self.cost.get(points)
+        self.cost[points] = work if c is None else 0.7 * c + 0.3 * work
 
 
 def _taus(asm) -> list[float]:
@@ -132,8 +209,13 @@ def step(system: StageSystem, q: np.ndarray, run: SolveRun) -> StageOutcome:
     min_dt = opt.min_increment * max(T, 1e-300)
     stops = sorted({*tl.times_s[1:], *reports})
     H = _flat(asm.history_snapshot())
+    weights = _branch_weights(asm)
+    strain = _strain(asm, system.state(q, lam)) if len(H) else None
+    s_max = 0.0 if strain is None else float(np.abs(strain).max(initial=0.0))
     rate_prev, dt_prev = None, None
     path: list[tuple[float, np.ndarray]] = [(0.0, q.copy())]
+    choice = _PredictorChoice()
+    n_path = max(TIME_PREDICTOR_POINTS)
     t = 0.0
     while t < T * (1 - 1e-12) and reports:
         run.substeps += 1
@@ -147,19 +229,27 @@ def step(system: StageSystem, q: np.ndarray, run: SolveRun) -> StageOutcome:
         dt_try = min(dt, nxt - t)
         if nxt - (t + dt_try) < 1e-9 * max(nxt, 1e-300):
             dt_try = nxt - t
+        elif tl.fixed_step_s is None and nxt - t < 2.0 * dt:  # no sliver before a stop
+            dt_try = 0.5 * (nxt - t)
         t_try = nxt if dt_try == nxt - t else t + dt_try
         lam_try = tl.factor(t_try)
         asm.dt_s = dt_try
+        points = 0
         if system.moving:  # prescribed values move: the linear Dirichlet predictor
             q_pred = system.dirichlet_predictor(q, lam, lam_try)
-        elif len(path) > 1:  # extrapolation of the converged path in time (linear)
-            q_pred = extrapolate(path[-TIME_PREDICTOR_POINTS:], t_try)
+        elif len(path) > 1:  # extrapolation of the converged path in time
+            points = choice.points(len(path))
+            q_pred = extrapolate(path[-points:], t_try)
         else:
             q_pred = q
+        work0 = ctx.counts["tangent_assemblies"] + ctx.counts["residual_assemblies"] / 4
         res = system.newton(q_pred, lam_try)
         if not res.converged and len(path) > 1:
             res = system.newton(q, lam_try)
         its += res.iterations
+        if points and res.converged:
+            work = ctx.counts["tangent_assemblies"] + ctx.counts["residual_assemblies"] / 4
+            choice.record(points, work - work0)
         if not res.converged:
             asm.dt_s = 0.0
             ctx.counts["time_steps_failed"] = ctx.counts.get("time_steps_failed", 0) + 1
@@ -181,24 +271,38 @@ def step(system: StageSystem, q: np.ndarray, run: SolveRun) -> StageOutcome:
         snap = asm.updated_history(system.state(res.q, lam_try))
         H_new = _flat(snap)
         rate = (H_new - H) / dt_try
-        err = 0.0
+        err, order = 0.0, 2.0
+        if len(H):
+            strain_new = _strain(asm, system.state(res.q, lam_try))
         if rate_prev is not None and len(H):
-            err = dt_try**2 / (dt_try + dt_prev) * float(np.abs(rate - rate_prev).max())
+            ds = float(np.abs(strain_new - strain).max(initial=0.0))
+            s_now = float(np.abs(strain_new).max(initial=0.0))
+            ref = ds + CREEP_SHARE * max(s_now, STRAIN_FLOOR * s_max)
+            delta = dt_try**2 / (dt_try + dt_prev) * np.abs(rate - rate_prev)
+            num = float((weights * delta).max(initial=0.0))
+            err = num / ref if ref > 0.0 else (np.inf if num > 0.0 else 0.0)
+            order = 2.0 - ds / ref if ref > 0.0 else 2.0
         if tl.fixed_step_s is None and err > tl.rtol and dt_try > 4 * min_dt:
             ctx.counts["time_steps_rejected"] = ctx.counts.get("time_steps_rejected", 0) + 1
             asm.dt_s = 0.0
-            dt = dt_try * max(0.2, SAFETY * np.sqrt(tl.rtol / err))
+            dt = dt_try * max(0.2, SAFETY * (tl.rtol / err) ** (1.0 / order))
             continue
         asm.restore_history(snap)
         asm.dt_s = 0.0
         ctx.counts["time_steps"] = ctx.counts.get("time_steps", 0) + 1
         H, rate_prev, dt_prev = H_new, rate, dt_try
+        if len(H):
+            strain = strain_new
+            s_max = max(s_max, float(np.abs(strain).max(initial=0.0)))
         q, lam, t = res.q, lam_try, t_try
-        path = [*path[-(TIME_PREDICTOR_POINTS - 1) :], (t, q.copy())]
+        path = [*path[-(n_path - 1) :], (t, q.copy())]
         incs += 1
+        log.debug("%s: t %.6g dt %.3g err %.3g, %d iterations", stage.name, t0 + t, dt_try,
+                  err, res.iterations)  # fmt: skip
         if tl.fixed_step_s is None:  # the error-optimal size, at most doubled
             base = max(dt, dt_try)  # a step cut short by a stop grows from the planned one
-            dt_opt = np.inf if err == 0.0 else dt_try * SAFETY * np.sqrt(tl.rtol / err)
+            shrink = SAFETY * (tl.rtol / err) ** (1.0 / order) if err > 0.0 else np.inf
+            dt_opt = dt_try * max(shrink, 0.2)
             dt = float(min(dt_opt, GROW_MAX * base))
         if t in tl.times_s:  # a breakpoint: the rate may jump, restart the estimate
             rate_prev = None
