@@ -307,7 +307,7 @@ class SolverSpec(_Spec):
         200, ge=1, le=100000, description="arc length: steps per stage before the path stops"
     )
     time_rtol: float = Field(
-        7e-4,
+        4e-4,
         gt=0.0,
         le=1.0,
         description="time stepping: tolerance of the step control (the "

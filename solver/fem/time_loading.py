@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-DEFAULT_TIME_RTOL = 7e-4
+DEFAULT_TIME_RTOL = 4e-4
 """Default tolerance of the time step control: the local error of the branches' Cv, weighted
 by their share of the shear modulus, relative to the strain and its change in the step
 (``solver.fem.stepping.time``). docs/viscoelasticity.md says how it was chosen (the film's

@@ -137,6 +137,66 @@ def test_film_at_default_settings_meets_the_issue_numbers_up_to_tau():
         assert abs(got[t] - ISSUE[t]) <= 1e-3 * (ISSUE[t] - 1.0), (t, got[t])
 
 
+def _ramped_film_stroke_errors(t_end_s, n_reports):
+    """The film's field ramped linearly to E = 0.5 sqrt(mu_A/eps) over tau (waveform up to
+    t_end_s) at default settings: (report times, stroke errors relative to the ODE's
+    stroke, from solve_ivp on dw/dt with the field of the time)."""
+    from frde.solver.run import solve_case
+    from scipy.integrate import solve_ivp
+
+    from tests.solver.test_viscoelastic import _film_stretch
+
+    case = _film_case(0.5, None, increments=n_reports, waveform=[[0, 0], [t_end_s, t_end_s]])
+    res = solve_case(case)
+    assert res["status"] == "completed"
+    t = np.array([s["time_s"] for s in res["steps"]])
+    assert np.allclose(t, t_end_s * np.arange(1, n_reports + 1) / n_reports, rtol=0, atol=1e-12)
+
+    def rhs(t_s, y):
+        lam = _film_stretch(y[0], 0.5 * t_s, RATIO)
+        return [(lam**2 - y[0] ** 3 / lam**4) / 3.0]
+
+    sol = solve_ivp(rhs, (0, t_end_s), [1.0], t_eval=t, rtol=1e-11, atol=1e-13, max_step=0.01)
+    ref = np.array([_film_stretch(w, 0.5 * ti, RATIO) for w, ti in zip(sol.y[0], t, strict=True)])
+    got = np.array([s["stretch_in_plane"] for s in res["steps"]])
+    return t, (got - ref) / (ref - 1.0)
+
+
+@pytest.mark.slow
+def test_ramped_film_at_default_settings_is_within_0p1_percent_of_the_ode():
+    """The load changes while the branch relaxes: at default settings the stroke at every
+    report of a ramp over tau is within 0.1 % of the ODE's (the absolute estimate on Cv that
+    preceded the relative one was 0.45 % off at t = 0.2 tau)."""
+    _t, err = _ramped_film_stroke_errors(1.0, 5)
+    assert np.all(np.abs(err) <= 1e-3), err
+
+
+def test_ramped_film_at_default_settings_is_within_0p1_percent_of_the_ode_early():
+    """The fast representative of the test above: the first 0.4 tau of the ramp."""
+    _t, err = _ramped_film_stroke_errors(0.4, 2)
+    assert np.all(np.abs(err) <= 1e-3), err
+
+
+def test_predictor_choice_takes_the_cheapest_order_and_reprobes():
+    """The time predictor's order: each order is tried once, then the one of least work
+    (an exponential average), another one every PREDICTOR_REPROBE steps; a change of cost
+    changes the choice."""
+    from frde.solver.fem.stepping import time as tstep
+
+    choice = tstep._PredictorChoice()
+    assert choice.points(2) == 2  # only two points: linear
+    choice.record(2, 3.0)
+    assert choice.points(4) == 3  # untried orders first
+    choice.record(3, 2.0)
+    assert choice.points(4) == 4
+    choice.record(4, 1.5)
+    picks = [choice.points(4) for _ in range(2 * tstep.PREDICTOR_REPROBE)]
+    assert picks.count(4) == len(picks) - 2 and set(picks) == {2, 3, 4}  # two reprobes
+    for _ in range(10):  # the cubic becomes expensive: the cheapest other one takes over
+        choice.record(4, 5.0)
+    assert choice.points(4) == 3
+
+
 def test_fe_film_is_the_material_point_of_the_same_update():
     """Uniform steps of 0.1 s: the FE film (one hex20, mirror planes) and the material point
     (solver.homogeneous_time) take the same discrete update: the same states to 1e-8."""

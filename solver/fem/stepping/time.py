@@ -57,7 +57,7 @@ PREDICTOR_REPROBE = 25
 """Every this many steps an order other than the cheapest is tried again."""
 FIRST_STEP_OF_TAU = 0.02
 """The first step, as a fraction of the shortest relaxation time of the mesh's branches."""
-CREEP_SHARE = 0.0114
+CREEP_SHARE = 0.02
 """Step control: the share of the strain s that stands beside its change ds in the error's
 reference, ds + CREEP_SHARE s (see the module doc; with the default rtol it keeps the film's
 creep stroke within 0.1 %, docs/viscoelasticity.md)."""
