@@ -45,6 +45,7 @@ class NewtonOptions:
     rtol: float = 1e-8  # on ||r|| relative to the scale of the internal forces
     utol: float = 1e-6  # the correction for the last residual, relative to max |u|
     max_iterations: int = 25
+    max_iterations_steady: int = 100  # while the residual falls steadily (system._steady)
     min_increment: float = 1e-4  # of a stage's load range
     max_substeps: int = 2000
     grow: float = 1.5

@@ -27,6 +27,20 @@ from frde.solver.fem.stage import (
 
 log = logging.getLogger("frde.newton")
 
+STEADY_EXTENSION = 5
+"""Newton iterations added at a time beyond ``NewtonOptions.max_iterations`` while the
+residual still falls steadily (``_steady``), up to ``NewtonOptions.max_iterations_steady``."""
+
+
+def _steady(norms: list[float], fref: float) -> bool:
+    """True when the residual is already small (<= 1e-5 of the force scale) and has at least
+    halved over the last ``STEADY_EXTENSION`` iterations: a slowly converging tail, as where
+    tension-only fibres sit at their switch (I_f = 1) in an unloaded part of the body and
+    points change branch from one iteration to the next. Cutting the increment back there
+    would only repeat the same tail at a smaller load (docs/mesh-cases.md)."""
+    k = STEADY_EXTENSION
+    return len(norms) > k and norms[-1] <= 1e-5 * fref and norms[-1] <= 0.5 * norms[-1 - k]
+
 
 class SolveContext:
     """What every stage of one solve shares: the assembler, the options, the linear solver and
@@ -236,7 +250,10 @@ class StageSystem:
         chords = 0  # chord steps taken with it
         max_chords = opt.max_chord_steps if constraint is None else 0
         fref = r0
-        for it in range(1, opt.max_iterations + 1):
+        limit = opt.max_iterations
+        it = 0
+        while it < limit:
+            it += 1
             if ctx.should_stop is not None and ctx.should_stop():
                 raise Cancelled("stopped on request")
             # force scale: the absolute internal-force contributions, the dead loads and the
@@ -251,6 +268,8 @@ class StageSystem:
             log.debug("%s lam=%.6g it=%d |r|=%.3e (ref %.3e)", stage.name, lam_, it - 1, nr, fref)
             if not np.isfinite(nr):
                 return out(False, q_, it, uf, r, "non-finite residual", lam_, fref)
+            if it == limit and limit < opt.max_iterations_steady and _steady(norms, fref):
+                limit += STEADY_EXTENSION  # slow but steady (a non-smooth tail): carry on
             # fail fast: an increment still far from equilibrium after many iterations will
             # not converge; cutting it back now is cheaper than using every iteration
             if (it > 8 and nr > 0.1 * fref) or (it > 15 and nr > 1e-4 * fref):
@@ -315,8 +334,8 @@ class StageSystem:
             q_new = step[0]
             dq_inf = float(np.abs(q_new - q_).max(initial=0.0))
             q_, uf, r, r_abs, rr = step
-        why = f"no convergence in {opt.max_iterations} iterations"
-        return out(False, q_, opt.max_iterations, uf, r, why, lam_, fref)
+        why = f"no convergence in {limit} iterations"
+        return out(False, q_, limit, uf, r, why, lam_, fref)
 
     def report(self, q_, lam_, newton_iterations: int, increments: int) -> Report:
         """The converged state (q_, lam_) as a ``Report`` (one residual assembly)."""

@@ -52,6 +52,25 @@ def test_newton_result_reports_non_convergence_with_its_reason():
     assert res.residual_norms[-1] > 1e-8 * res.reference
 
 
+def test_newton_carries_on_while_a_slow_tail_still_falls_steadily():
+    """A linearly converging tail (here: chord steps on the first factorization, kept
+    whatever they contract) is not cut off at max_iterations while its residual keeps
+    halving within max_iterations_steady; it converges to the quadratic solve's answer."""
+    exact, q0 = stretch_system(NewtonOptions(max_chord_steps=0, rtol=1e-10))
+    ref = exact.newton(q0, 1.0)
+    assert ref.converged
+    slow = dict(max_chord_steps=1000, chord_contraction=1.0, rtol=1e-13, max_iterations=8)
+    system, q0 = stretch_system(NewtonOptions(**slow, max_iterations_steady=8))
+    cut = system.newton(q0, 1.0)
+    assert not cut.converged and cut.reason == "no convergence in 8 iterations"
+    system, q0 = stretch_system(NewtonOptions(**slow, max_iterations_steady=200))
+    res = system.newton(q0, 1.0)
+    assert res.converged and 8 < res.iterations <= 200
+    e = np.array(res.residual_norms) / res.reference
+    assert e[7] <= 1e-5 and e[-1] <= 1e-13  # in its tail when max_iterations was reached
+    assert np.allclose(res.q, ref.q, rtol=0, atol=1e-8 * np.abs(ref.q).max())
+
+
 def test_load_derivative_is_the_electric_internal_force(rng):
     """dR/dlam by the central difference equals 2 lam f_e(u), with f_e the electric part of
     the internal force at unit field scale (f_int(u, 1) - f_int(u, 0): exactly quadratic)."""
