@@ -231,22 +231,55 @@ class MeshSpec(_Spec):
         return 2 if rule == "reduced" else 3
 
 
+class SineWaveform(_Spec):
+    """A harmonic load factor lam(t) = offset + amplitude sin(2 pi frequency_Hz t), for
+    ``periods`` periods (or ``loading.hold_s`` seconds)."""
+
+    kind: Literal["sine"]
+    offset: float = Field(0.0, ge=-1e3, le=1e3, description="the mean load factor")
+    amplitude: float = Field(..., ge=0.0, le=1e3, description="the load factor's amplitude")
+    frequency_Hz: float = Field(..., gt=0.0, le=1e9)
+    periods: float | None = Field(
+        None, gt=0.0, le=1e6, description="the duration in periods (else loading.hold_s)"
+    )
+
+    @property
+    def period_s(self) -> float:
+        return 1.0 / self.frequency_Hz
+
+
 class TimeFields(_Spec):
-    """Time loading (issue 23; viscoelastic materials): ``ramp_s`` (linear ramp to the full
-    load, 0 = a step) or ``waveform`` ([[t_s, factor], ...], piecewise linear from t = 0),
-    then ``hold_s``; reports spaced ``report_spacing`` in time. Absent ramp_s and waveform:
-    no time (load stepping)."""
+    """Time loading (issue 23; viscoelastic materials, dynamics): ``ramp_s`` (linear ramp to
+    the full load, 0 = a step) or ``waveform`` ([[t_s, factor], ...], piecewise linear from
+    t = 0; or {kind = "sine", ...}), then ``hold_s`` (a sine: its duration, unless it gives
+    ``periods``); reports spaced ``report_spacing`` in time. Absent ramp_s and waveform: no
+    time (load stepping)."""
 
     ramp_s: float | None = Field(None, ge=0.0, le=1e7, description="0 = a step")
     hold_s: float = Field(0.0, ge=0.0, le=1e7)
-    waveform: list[tuple[float, float]] | None = Field(None, min_length=2, max_length=10000)
+    waveform: SineWaveform | list[tuple[float, float]] | None = Field(
+        None, description="[[t_s, factor], ...] (2 to 10000 points) or {kind = 'sine', ...}"
+    )
     report_spacing: Literal["linear", "log"] = "linear"
 
     @model_validator(mode="after")
     def _time_fields(self):
-        if self.waveform is not None:
-            if self.ramp_s is not None:
-                raise ValueError("give loading.ramp_s or loading.waveform, not both")
+        if self.waveform is not None and self.ramp_s is not None:
+            raise ValueError("give loading.ramp_s or loading.waveform, not both")
+        if isinstance(self.waveform, SineWaveform):
+            if self.waveform.periods is not None and self.hold_s:
+                raise ValueError(
+                    "a sine loading.waveform lasts loading.waveform.periods or loading.hold_s: "
+                    "give one, not both"
+                )
+            if self.waveform.periods is None and not self.hold_s:
+                raise ValueError(
+                    "a sine loading.waveform needs a duration: loading.waveform.periods (> 0) "
+                    "or loading.hold_s (> 0)"
+                )
+        elif self.waveform is not None:
+            if not 2 <= len(self.waveform) <= 10000:
+                raise ValueError("loading.waveform: give 2 to 10000 [t_s, factor] points")
             t = [p[0] for p in self.waveform]
             if t[0] != 0.0 or any(b <= a for a, b in zip(t, t[1:], strict=False)):
                 raise ValueError(
@@ -269,7 +302,14 @@ class TimeFields(_Spec):
         return self.ramp_s is not None or self.waveform is not None
 
     @property
+    def sine(self) -> SineWaveform | None:
+        """The sine waveform, if the load is one."""
+        return self.waveform if isinstance(self.waveform, SineWaveform) else None
+
+    @property
     def duration_s(self) -> float:
+        if self.sine is not None:
+            return (self.sine.periods or 0.0) * self.sine.period_s + self.hold_s
         end = self.waveform[-1][0] if self.waveform is not None else (self.ramp_s or 0.0)
         return end + self.hold_s
 
@@ -279,10 +319,16 @@ class TimeFields(_Spec):
             return None
         from frde.solver.fem.time_loading import DEFAULT_TIME_RTOL, TimeLoading
 
+        rtol = DEFAULT_TIME_RTOL if rtol is None else rtol
+        sine = self.sine
+        if sine is not None:
+            return TimeLoading.from_fields(
+                n_reports, hold_s=self.duration_s, report_spacing=self.report_spacing,
+                rtol=rtol, sine=(sine.offset, sine.amplitude, sine.frequency_Hz),
+            )  # fmt: skip
         return TimeLoading.from_fields(
-            n_reports, self.ramp_s, self.hold_s, self.waveform, self.report_spacing,
-            rtol=DEFAULT_TIME_RTOL if rtol is None else rtol,
-        )  # fmt: skip
+            n_reports, self.ramp_s, self.hold_s, self.waveform, self.report_spacing, rtol=rtol
+        )
 
 
 class SolverSpec(_Spec):
@@ -335,6 +381,37 @@ class ModesSpec(_Spec):
     shift_Hz: float = Field(
         0.0, ge=0.0, le=1e9, description="report the frequencies nearest this one (0: lowest)"
     )
+
+
+class DynamicsSpec(_Spec):
+    """``[dynamics]``: inertia in the stages that run in time (solver.fem.stepping.dynamic,
+    docs/dynamics.md): implicit time integration of M a + C v + R(u) = F(t)."""
+
+    scheme: Literal["generalized_alpha", "newmark"] = Field(
+        "generalized_alpha",
+        description="'generalized_alpha' (Chung-Hulbert, numerical damping rho_inf) or "
+        "'newmark' (average acceleration: gamma = 1/2, beta = 1/4, no numerical damping)",
+    )
+    rho_inf: float = Field(
+        0.8, ge=0.0, le=1.0, description="generalized_alpha: spectral radius at dt -> inf"
+    )
+    alpha_per_s: float = Field(0.0, ge=0.0, le=1e9, description="Rayleigh: C = alpha M + ...")
+    beta_s: float = Field(
+        0.0, ge=0.0, le=1e3, description="Rayleigh: ... + beta K (K at the stage's start state)"
+    )
+    time_step_s: float | None = Field(
+        None, gt=0.0, le=1e7, description="absent: the lowest period / steps_per_period"
+    )
+    steps_per_period: int = Field(
+        30, ge=8, le=100000,
+        description="the default step: this many per period of the lowest mode (at the "
+        "stage's start) and of a sine drive",
+    )  # fmt: skip
+    velocities: bool = Field(False, description="report point velocities NAME_v{x,y,z}_mm_per_s")
+
+
+MAX_STEP_OF_PERIOD = 1.0 / 8.0
+"""[dynamics] time_step_s may be at most this fraction of a sine drive's period."""
 
 
 class ElectricSpec(_Spec):
@@ -435,6 +512,7 @@ class BilayerCase(_ChargeControlled):
     mesh: MeshSpec | None = None
     solver: SolverSpec = SolverSpec()
     modes: ModesSpec | None = None  # natural frequencies (solver.modes)
+    dynamics: DynamicsSpec | None = None  # inertia in time (solver.dynamics)
 
 
 class PureShearGeometry(_Spec):
@@ -695,6 +773,7 @@ class MeshCase(_Spec):
     mesh: MeshOptions = MeshOptions()
     solver: SolverSpec = SolverSpec()
     modes: ModesSpec | None = None  # natural frequencies (solver.modes)
+    dynamics: DynamicsSpec | None = None  # inertia in time (solver.dynamics)
 
     @model_validator(mode="after")
     def _unique_names(self) -> MeshCase:
@@ -779,6 +858,7 @@ class FilmCase(_SingleLayerCase, _ChargeControlled):
     mesh: MeshSpec | None = None
     solver: SolverSpec = SolverSpec()
     modes: ModesSpec | None = None  # natural frequencies (solver.modes)
+    dynamics: DynamicsSpec | None = None  # inertia in time (solver.dynamics)
 
 
 Case = Annotated[
@@ -847,6 +927,7 @@ def parse_case(data: dict[str, Any] | BaseModel) -> Any:
                     + (" or stage.duration_s" if hasattr(case, "stage") else "")
                     + "; or branches = [] for the relaxed (long-time) response"
                 )}])  # fmt: skip
+    check_dynamics(case)
     electric = getattr(case, "electric", None)
     if case.solver.linear == "iterative" and getattr(electric, "model", "") == "potential":
         msg = (
@@ -855,6 +936,28 @@ def parse_case(data: dict[str, Any] | BaseModel) -> Any:
         )
         raise CaseError([{"field": "solver.linear", "message": msg}])
     return case
+
+
+def check_dynamics(case) -> None:
+    """``[dynamics]`` needs time loading, and a given time step must resolve a sine drive
+    (at most ``MAX_STEP_OF_PERIOD`` of its period): a one-line ``CaseError`` naming the
+    field (the densities: ``solver.modes.check_densities``)."""
+    dyn = getattr(case, "dynamics", None)
+    if dyn is None:
+        return
+    if not _timed(case):
+        where = "loading.ramp_s (0 = a step), loading.waveform" + (
+            " or stage.duration_s" if hasattr(case, "stage") else ""
+        )
+        raise CaseError([{"field": "dynamics", "message": f"[dynamics] needs time: give {where}"}])
+    sine = getattr(case.loading, "sine", None)
+    if sine is not None and dyn.time_step_s is not None:
+        limit = MAX_STEP_OF_PERIOD * sine.period_s
+        if dyn.time_step_s > limit * (1 + 1e-12):
+            raise CaseError([{"field": "dynamics.time_step_s", "message": (
+                f"{dyn.time_step_s:g} s does not resolve the drive: at most 1/8 of its period "
+                f"(<= {limit:.6g} s at loading.waveform.frequency_Hz = {sine.frequency_Hz:g})"
+            )}])  # fmt: skip
 
 
 def _timed(case) -> bool:

@@ -36,19 +36,20 @@ def density_kg_m3(spec) -> float | None:
 
 
 def check_densities(case) -> None:
-    """Raise a ``CaseError`` naming the field when ``[modes]`` is asked and a material of the
-    case has no density (neither ``density_kg_m3`` nor a preset value)."""
+    """Raise a ``CaseError`` naming the field when ``[modes]`` or ``[dynamics]`` is asked and
+    a material of the case has no density (neither ``density_kg_m3`` nor a preset value)."""
     from frde.solver.case import CaseError
     from frde.solver.problems.registry import problem_of
 
-    if getattr(case, "modes", None) is None:
+    asked = [k for k in ("modes", "dynamics") if getattr(case, k, None) is not None]
+    if not asked:
         return
     for name, spec in problem_of(case).materials(case).items():
         if density_kg_m3(spec) is None:
             raise CaseError([{
                 "field": f"{name}.density_kg_m3",
-                "message": f"[modes] needs a density (kg/m^3, > 0); preset {spec.material!r} "
-                "has none",
+                "message": f"[{asked[0]}] needs a density (kg/m^3, > 0); preset "
+                f"{spec.material!r} has none",
             }])  # fmt: skip
 
 

@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 from frde.solver import __version__
 from frde.solver.case import parse_case
+from frde.solver.dynamics import dynamics_for
 from frde.solver.fem.assembly import Assembler
 from frde.solver.fem.solve import solve
 from frde.solver.fem.stage import Cancelled, Report
@@ -67,6 +68,7 @@ def solve_case(
     margins = evaluator_for(case, setup, assembler)
     element_margins: list[dict] = []  # per kept step: NAME_margin -> (n_elements,)
     modes = modes_for(case, setup, assembler)  # [modes]: frequencies and shapes per step
+    dynamics = dynamics_for(case, setup, assembler)  # [dynamics]: inertia in the timed stages
 
     def on_report(rep: Report) -> None:
         nonlocal n_done
@@ -101,7 +103,8 @@ def solve_case(
     lin = ""
     limit_points: list[dict] = []  # arc length: each limit point passed, with its step values
     try:
-        res = solve(assembler, setup.stages, setup.options, on_report, should_stop)
+        on_step = dynamics.on_step if dynamics is not None else None
+        res = solve(assembler, setup.stages, setup.options, on_report, should_stop, on_step)
         status, message, history, lin, timings, work = (
             res.status,
             res.message,
@@ -130,6 +133,8 @@ def solve_case(
         status, message = "failed", f"{type(exc).__name__}: {exc}"
     if status == "completed" and not steps:
         status, message = "failed", "no step converged"
+    if dynamics is not None and steps:  # a sine drive: the last full period's amplitudes
+        steps[-1].update(dynamics.amplitudes(status == "completed"))
 
     wall = time.perf_counter() - t0
     prov = {
@@ -152,6 +157,8 @@ def solve_case(
     }
     if modes is not None:  # the eigen solves' share of wall_s
         prov["timings_s"]["modes_s"] = round(modes.seconds, 3)
+    if dynamics is not None:  # per dynamic stage: the time step taken, steps, failures
+        prov["dynamics"] = dynamics.provenance()
     result = CaseResult(
         status=status,
         message=message,
@@ -194,6 +201,8 @@ def _write_fields(
     nodal = dict(mode_shapes or {})  # [modes]: mode_J (n_steps, n_nodes, 3), max |u| = 1
     if assembler.potential:
         nodal["potential_V"] = np.array([rep.potential_V for rep, _ in kept])
+    if kept and all(rep.velocity is not None for rep, _ in kept):  # [dynamics] velocities
+        nodal["velocity_mm_per_s"] = np.array([rep.velocity for rep, _ in kept])
     keys = sorted({k for _, row in kept for k, v in row.items() if isinstance(v, int | float)})
     step_values = {k: np.array([_number(row.get(k)) for _, row in kept]) for k in keys}
     step_values["load_factor"] = np.array([rep.lam for rep, _ in kept])

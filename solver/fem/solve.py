@@ -5,7 +5,8 @@ order, each starting from where the previous one ended; ``continuation = "adapti
 (default) steps every stage adaptively, ``"arc_length"`` traces the load-driven ones (no
 moving prescribed displacement) past their limit points. A ``DeferredStage`` is built from
 the reports so far when its turn comes. A stage with time loading (``Stage.time``) is
-stepped in time (``solver.fem.stepping.time``), whatever the continuation.
+stepped in time (``solver.fem.stepping.time``), whatever the continuation; one that also has
+inertia (``Stage.dynamics``) is integrated in time (``solver.fem.stepping.dynamic``).
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import numpy as np
 from frde.solver.fem.assembly import Assembler
 from frde.solver.fem.memory import keep_freed_memory
 from frde.solver.fem.stage import DeferredStage, NewtonOptions, Report, SolveResult, Stage
-from frde.solver.fem.stepping import adaptive, arc_length
+from frde.solver.fem.stepping import adaptive, arc_length, dynamic
 from frde.solver.fem.stepping import time as time_stepping
 from frde.solver.fem.stepping.run import SolveRun
 from frde.solver.fem.system import SolveContext, StageSystem
@@ -39,8 +40,10 @@ def _solve(
     options: NewtonOptions | None = None,
     on_report: Callable[[Report], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
+    on_step: Callable[[Report], None] | None = None,
 ) -> SolveResult:
-    """Run the stages in order; a ``DeferredStage`` is built from the reports so far."""
+    """Run the stages in order; a ``DeferredStage`` is built from the reports so far.
+    ``on_step``: called with every accepted time step of a stage with inertia."""
     opt = options or NewtonOptions()
     if opt.continuation not in STEPPERS:
         raise ValueError(
@@ -50,11 +53,13 @@ def _solve(
     keep_freed_memory()  # the iterations' large temporaries are reused, not re-faulted
     ctx = SolveContext(assembler, opt, should_stop)
     u = np.zeros(ctx.ndof)
-    run = SolveRun(on_report=on_report)
+    run = SolveRun(on_report=on_report, on_step=on_step)
     for planned in stages:
         stage = planned.build(run.reports) if isinstance(planned, DeferredStage) else planned
         system = StageSystem(ctx, stage)
-        if stage.time is not None:  # time loading: the time stepper (any continuation)
+        if stage.time is not None and stage.dynamics is not None:  # inertia
+            stepper = dynamic.step
+        elif stage.time is not None:  # time loading: the time stepper (any continuation)
             stepper = time_stepping.step
         else:
             stepper = STEPPERS["adaptive" if system.moving else opt.continuation]

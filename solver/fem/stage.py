@@ -38,6 +38,9 @@ class Stage:
     time: TimeLoading | None = None
     """lam as a function of time (viscoelasticity): the time stepper steps the stage in time
     (``solver.fem.stepping.time``); None: load stepping, no time passes."""
+    dynamics: Any = None
+    """With ``time``: inertia (``solver.fem.stepping.dynamic.DynamicSettings``, the mass, the
+    scheme, damping and step): the stage is integrated in time with M a + C v + R = F."""
 
 
 @dataclass
@@ -76,6 +79,7 @@ class Report:
     state: np.ndarray | None = None  # (ndof,) the flat unknowns (displacements, potentials)
     history: Any = None  # viscoelastic: the committed history (Assembler.history_snapshot)
     system: object | None = None  # the StageSystem it converged in (its constraints: modes)
+    velocity: np.ndarray | None = None  # (n_nodes, 3) mm/s, dynamics only
 
 
 @dataclass

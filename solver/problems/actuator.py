@@ -10,7 +10,7 @@ nominal field of every region (``field_V_per_mm`` at full load), every prescribe
 displacement and every dead force. Outputs per report: the load (``voltage_V`` when there is
 a voltage, else ``load_factor``), ``NAME_u{x,y,z}_mm`` of each point (interpolated in the
 element holding it) and ``KEY`` = factor x (signed, or magnitude of) the total reaction of a
-component on a set.
+component on a set; with a report's velocity (dynamics), ``NAME_v{x,y,z}_mm_per_s``.
 """
 
 from __future__ import annotations
@@ -431,6 +431,10 @@ def build(a: Actuator) -> ProblemSetup:
         for p, nodes, N in points:
             u = N @ rep.u[nodes]
             out.update({f"{p.name}_u{c}_mm": float(u[AXES.index(c)]) for c in p.components})
+            if rep.velocity is not None:  # dynamics with velocities: the point's, mm/s
+                vel = N @ rep.velocity[nodes]
+                out.update({f"{p.name}_v{c}_mm_per_s": float(vel[AXES.index(c)])
+                            for c in p.components})  # fmt: skip
         for r, nodes in reactions:
             f = r.factor * reaction(rep, nodes, r.component)
             out[r.key] = abs(f) if r.magnitude else f

@@ -136,3 +136,27 @@ def mode_keys(case: Any) -> set[str]:
         "modes_note",
         "unstable_modes",
     }
+
+
+AMPLITUDE_UNITS = ("_mm", "_N")
+"""Step keys whose last-period amplitude a harmonic drive reports (displacements, forces)."""
+
+
+def dynamics_keys(case: Any, keys: set[str]) -> set[str]:
+    """The step keys a case's ``[dynamics]`` adds to its ``keys``: ``amplitude_KEY`` (under a
+    sine drive; on the last step) for every displacement and force key, and with
+    ``velocities = true`` ``NAME_v{x,y,z}_mm_per_s`` for every point ``NAME_u{x,y,z}_mm``."""
+    import re
+
+    dyn = getattr(case, "dynamics", None)
+    if dyn is None:
+        return set()
+    out = {"time_s"}
+    if getattr(getattr(case, "loading", None), "sine", None) is not None:
+        out |= {f"amplitude_{k}" for k in keys if k.endswith(AMPLITUDE_UNITS)}
+    if dyn.velocities:
+        for k in keys:
+            m = re.fullmatch(r"(.+)_u([xyz])_mm", k)
+            if m:
+                out.add(f"{m[1]}_v{m[2]}_mm_per_s")
+    return out

@@ -6,7 +6,7 @@ from dataclasses import replace
 from typing import Any
 
 from frde.solver.problems import bilayer, film, mesh_case, pure_shear, tensile
-from frde.solver.problems.problem import Problem, mode_keys
+from frde.solver.problems.problem import Problem, dynamics_keys, mode_keys
 
 PROBLEMS: dict[str, Problem] = {
     p.name: p
@@ -15,8 +15,14 @@ PROBLEMS: dict[str, Problem] = {
 
 
 def _with_mode_keys(p: Problem) -> Problem:
-    """The problem whose step keys include its case's ``[modes]`` keys (solver.modes)."""
-    return replace(p, step_keys=lambda case, keys=p.step_keys: keys(case) | mode_keys(case))
+    """The problem whose step keys include its case's ``[modes]`` keys (solver.modes) and
+    ``[dynamics]`` keys (solver.dynamics)."""
+
+    def step_keys(case, keys=p.step_keys) -> set[str]:
+        base = keys(case)
+        return base | mode_keys(case) | dynamics_keys(case, base)
+
+    return replace(p, step_keys=step_keys)
 
 
 PROBLEMS = {name: _with_mode_keys(p) for name, p in PROBLEMS.items()}

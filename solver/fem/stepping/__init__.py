@@ -5,5 +5,6 @@ Every stepper has one signature, ``step(system, q, run) -> StageOutcome``: the s
 (reports so far, limit points, the report callback, the increment counter). ``adaptive``
 (the default) cuts and grows increments; ``arc_length`` traces load-driven stages past their
 limit points; ``time`` steps a stage with time loading (viscoelastic history, step control
-on the internal variables). ``solver.fem.solve`` picks one per stage.
+on the internal variables); ``dynamic`` integrates a stage with time loading and inertia
+(generalized-alpha or Newmark). ``solver.fem.solve`` picks one per stage.
 """

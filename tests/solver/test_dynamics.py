@@ -1,0 +1,284 @@
+"""Transient dynamics (solver.fem.stepping.dynamic, solver.dynamics, [dynamics]).
+
+Independent truths: a small clamped bar in free vibration of its lowest mode (small amplitude:
+linear) against the modes solve and the schemes' own amplification matrices (built here from
+the schemes' defining equations): Newmark average acceleration's discrete frequency
+2 atan(Omega / 2) / dt and its exact conservation of kinetic + strain energy, generalized-alpha's
+spectral radius and period at Omega = omega dt, Rayleigh damping's zeta = alpha / (2 omega) +
+beta omega / 2; a bilayer under a voltage step settling to the static answer of the same case;
+a slow sine drive's last-period amplitude against the static response; the one-line errors.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from frde.solver.case import CaseError
+from frde.solver.fem.assembly import Assembler, MaterialRegion
+from frde.solver.fem.constraints import Dirichlet, constant
+from frde.solver.fem.mass import KG_M3_TO_T_MM3, element_masses
+from frde.solver.fem.mesh import layered_box
+from frde.solver.fem.modes import ModeSolver
+from frde.solver.fem.stage import NewtonOptions, Stage
+from frde.solver.fem.stepping import dynamic
+from frde.solver.fem.stepping.run import SolveRun
+from frde.solver.fem.system import SolveContext, StageSystem
+from frde.solver.fem.time_loading import TimeLoading
+from frde.solver.material import preset
+from frde.solver.run import resolve_case, solve_case
+
+RHO_T_MM3 = 1100 * KG_M3_TO_T_MM3
+AMPLITUDE_MM = 1e-3  # the tip's initial displacement on a 10 mm bar: linear response
+BULK_MPa = 1.0
+
+
+class Bar:
+    """A silicone bar 10 x 1 x 1 mm (hex20, ``n`` elements along X) clamped at X = 0, its
+    lowest mode and the means to integrate it from that mode's shape at rest."""
+
+    def __init__(self, n: int = 3):
+        self.mesh = layered_box(np.linspace(0, 10, n + 1), np.linspace(0, 1, 2), [("b", [0, 1])])
+        # compressible (K = 4 mu): a nearly incompressible body stores K theta^4 in the rotations
+        # of a linear mode shape, nonlinear already at small amplitudes
+        law = preset("silicone", bulk_modulus=BULK_MPa)
+        reg = MaterialRegion(self.mesh.regions["b"], law, np.zeros(3))
+        self.asm = Assembler(self.mesh, {"b": reg})
+        self.Me = element_masses(self.asm, {"b": RHO_T_MM3})
+        clamp = self.mesh.nodes_where(lambda x, y, z: np.isclose(x, 0.0))
+        self.bcs = [Dirichlet(clamp, c, constant(0.0), "clamp") for c in range(3)]
+        self.ctx = SolveContext(self.asm, NewtonOptions())
+        static = StageSystem(self.ctx, Stage("rest", 1, self.bcs))
+        modes = ModeSolver(self.asm, self.Me, count=1).solve(
+            static.report(np.zeros(static.dm.n_red), 0.0, 0, 0)
+        )
+        self.omega = 2 * np.pi * float(modes.frequencies_Hz[0])  # rad/s
+        self.shape = modes.shapes[0]  # (n_nodes, 3), max |u| = 1
+        self.tip = self.mesh.node_at((10.0, 1.0, 1.0))
+
+    def integrate(self, steps_per_period: int, periods: float, **settings):
+        """Free vibration from AMPLITUDE_MM x the mode shape, at rest; one report a step.
+        Returns (the tip's u_z per step from t = 0 (mm), the reports, dt)."""
+        dt = 2 * np.pi / self.omega / steps_per_period
+        n = int(round(periods * steps_per_period))
+        tl = TimeLoading((0.0, n * dt), (0.0, 0.0), tuple(dt * np.arange(n + 1)))
+        dyn = dynamic.DynamicSettings(self.Me, time_step_s=dt, **settings)
+        system = StageSystem(self.ctx, Stage("free", n + 1, self.bcs, time=tl, dynamics=dyn))
+        q0 = system.reduce_from(AMPLITUDE_MM * self.shape.ravel())
+        run = SolveRun()
+        out = dynamic.integrate(system, q0, run)
+        assert out.status == "completed", out.message
+        return np.array([r.u[self.tip, 2] for r in run.reports]), run.reports, dt
+
+
+@pytest.fixture(scope="module")
+def bar() -> Bar:
+    return Bar()
+
+
+def fit_recurrence(x: np.ndarray, skip: int = 8) -> tuple[float, float]:
+    """(rho, Omega_h) of a sequence obeying x_{k+1} = 2 rho cos(Omega_h) x_k - rho^2 x_{k-1}
+    (one damped discrete oscillation), by least squares after ``skip`` steps."""
+    X = np.stack([x[1:-1], -x[:-2]], 1)[skip:]
+    (p1, p2), *_ = np.linalg.lstsq(X, x[2:][skip:], rcond=None)
+    rho = math.sqrt(p2)
+    return rho, math.acos(p1 / (2 * rho))
+
+
+def amplification(Omega: float, am: float, af: float, gamma: float, beta: float, zeta=0.0):
+    """The one-step amplification matrix of (u, dt v, dt^2 a) for u'' + 2 zeta w u' + w^2 u = 0
+    under M a_{n+1-am} + C v_{n+1-af} + K u_{n+1-af} = 0 with Newmark's updates (dt = 1,
+    w = Omega): built column by column from the defining equations."""
+    A = np.zeros((3, 3))
+    for j in range(3):
+        u0, v0, a0 = np.eye(3)[j]
+        # unknown a1; u1, v1 linear in it
+        u_c, u_a = u0 + v0 + (0.5 - beta) * a0, beta
+        v_c, v_a = v0 + (1 - gamma) * a0, gamma
+        lhs = (1 - am) + 2 * zeta * Omega * (1 - af) * v_a + Omega**2 * (1 - af) * u_a
+        rhs = -(am * a0 + 2 * zeta * Omega * ((1 - af) * v_c + af * v0)
+                + Omega**2 * ((1 - af) * u_c + af * u0))  # fmt: skip
+        a1 = rhs / lhs
+        A[:, j] = (u_c + u_a * a1, v_c + v_a * a1, a1)
+    return A
+
+
+def principal_root(A: np.ndarray) -> complex:
+    lam = np.linalg.eigvals(A)
+    return complex(lam[np.argmax(np.abs(lam.imag))])
+
+
+# ---------------------------------------------------------------------- the oscillator
+def test_newmark_period_elongation_and_energy(bar):
+    """Average acceleration: the discrete frequency of the lowest mode is 2 atan(Omega/2)/dt
+    (Omega = omega dt from the modes solve), no decay, and kinetic + strain energy constant."""
+    z, reports, dt = bar.integrate(16, 4.0, scheme="newmark")
+    Omega = bar.omega * dt
+    rho, Om_h = fit_recurrence(z)
+    assert abs(rho - 1.0) < 1e-6
+    assert Om_h == pytest.approx(2 * math.atan(Omega / 2), rel=1e-5)
+    assert abs(Om_h / Omega - 1) > 1e-2  # the elongation is resolved, not a coincidence
+    energy = []
+    for r in reports:
+        v = r.velocity.ravel()
+        kinetic = sum(0.5 * np.einsum("ei,eij,ej->", v[b.edof], M, v[b.edof])
+                      for b, M in zip(bar.asm.blocks, bar.Me, strict=True))  # fmt: skip
+        energy.append(kinetic + bar.asm.energy(r.u.ravel(), 0.0))
+    energy = np.array(energy)
+    # 3.7e-6 measured: the O(amplitude^2) nonlinearity of the bar (2.6e-4 at 10 x the
+    # amplitude; at a tenth of it, round-off in the strain energy O(strain^2) takes over)
+    assert energy[0] > 0 and np.ptp(energy) < 1e-5 * energy[0]
+
+
+def test_generalized_alpha_decay_and_period_match_its_amplification_matrix(bar):
+    """rho_inf = 0.6 at 8 steps a period: the measured decay per step and frequency equal the
+    modulus and argument of the principal root of the scheme's amplification matrix."""
+    z, _, dt = bar.integrate(8, 5.0, scheme="generalized_alpha", rho_inf=0.6)
+    Omega = bar.omega * dt
+    params = dynamic.scheme_parameters("generalized_alpha", 0.6)
+    lam = principal_root(amplification(Omega, *params))
+    rho, Om_h = fit_recurrence(z)
+    assert abs(lam) ** 8 < 0.985  # visible numerical damping per period at this Omega
+    assert rho == pytest.approx(abs(lam), abs=2e-5)
+    assert Om_h == pytest.approx(abs(np.angle(lam)), rel=1e-4)
+    # the amplitude after a period: rho^(steps per period), against the matrix's
+    decay = abs(lam) ** (2 * np.pi / abs(np.angle(lam)))
+    assert rho ** (2 * np.pi / Om_h) == pytest.approx(decay, rel=2e-4)
+
+
+def test_scheme_parameters_are_second_order_and_newmark_is_the_limit():
+    for r in (0.0, 0.5, 0.8, 1.0):
+        am, af, g, b = dynamic.scheme_parameters("generalized_alpha", r)
+        assert g == pytest.approx(0.5 - am + af) and b == pytest.approx(0.25 * (1 - am + af) ** 2)
+        A = amplification(1e7, am, af, g, b)  # dt -> infinity: the spectral radius is rho_inf
+        assert max(abs(np.linalg.eigvals(A))) == pytest.approx(r, abs=1e-3)
+    assert dynamic.scheme_parameters("generalized_alpha", 1.0)[2:] == (0.5, 0.25)
+    with pytest.raises(ValueError, match="scheme must be one of"):
+        dynamic.scheme_parameters("hht")
+
+
+def test_rayleigh_damping_decay(bar):
+    """C = alpha M + beta K: the lowest mode decays with zeta = alpha/(2 w) + beta w / 2."""
+    w = bar.omega
+    alpha, beta = 0.04 * w, 0.04 / w  # zeta = 0.02 + 0.02
+    z, _, dt = bar.integrate(40, 3.0, scheme="newmark", alpha_per_s=alpha, beta_s=beta)
+    rho, Om_h = fit_recurrence(z)
+    sigma = -math.log(rho)  # per step: exp((-zeta w +- i w_d) dt)
+    zeta = sigma / math.hypot(sigma, Om_h)
+    assert zeta == pytest.approx(alpha / (2 * w) + beta * w / 2, rel=1e-2)
+    assert zeta > 0.035
+
+
+# ---------------------------------------------------------------------- cases
+COARSE = {"elements_length": 6, "elements_width": 2, "elements_per_layer": 1}
+
+
+def _bilayer(voltage_V: float, **loading) -> dict:
+    return {
+        "problem": "bilayer",
+        "active": {"fiber_angle_deg": 90.0},
+        "mesh": COARSE,
+        "loading": {"voltage_V": voltage_V, "increments": 2, **loading},
+    }
+
+
+def _first_frequency_Hz(case: dict) -> float:
+    r = solve_case({**case, "loading": {"voltage_V": 0.0, "increments": 1}, "modes": {"count": 1}})
+    return r["steps"][-1]["frequency_1_Hz"]
+
+
+def _settles(voltage_V: float, periods: float) -> tuple[dict, dict]:
+    static = solve_case(_bilayer(voltage_V))
+    f1 = _first_frequency_Hz(_bilayer(voltage_V))
+    T1 = 1.0 / f1
+    dyn = _bilayer(voltage_V, ramp_s=0.0, hold_s=periods * T1)
+    # mass-proportional damping at twice omega_1: every mode decays at least as exp(-w1 t)
+    dyn["dynamics"] = {"rho_inf": 0.0, "alpha_per_s": 4 * np.pi * f1}
+    return static, solve_case(dyn)
+
+
+def test_voltage_step_settles_to_the_static_answer():
+    static, dyn = _settles(1000.0, 2.5)
+    assert dyn["status"] == "completed", dyn["message"]
+    end, ref = dyn["steps"][-1]["tip_uz_mm"], static["steps"][-1]["tip_uz_mm"]
+    assert abs(ref) > 1.0 and end == pytest.approx(ref, rel=1e-4)
+    assert dyn["steps"][0]["time_s"] == 0.0 and dyn["steps"][0]["tip_uz_mm"] == 0.0  # at rest
+    prov = dyn["provenance"]["dynamics"]["voltage"]
+    assert prov["steps"] > 0 and prov["time_step_s"] == pytest.approx(
+        1.0 / prov["lowest_frequency_Hz"] / 30
+    )
+
+
+@pytest.mark.slow
+def test_large_voltage_step_settles_to_the_static_answer():
+    static, dyn = _settles(3000.0, 3.0)
+    assert dyn["status"] == "completed", dyn["message"]
+    end, ref = dyn["steps"][-1]["tip_uz_mm"], static["steps"][-1]["tip_uz_mm"]
+    assert abs(ref) > 30.0 and end == pytest.approx(ref, rel=1e-4)
+
+
+def test_slow_sine_drive_amplitude_is_the_static_half_stroke():
+    """lam = sin(2 pi f t), f = f1 / 20: the response is quasi-static and even in the voltage
+    (the field enters squared: it runs at 2 f), so the last period's amplitude of the tip is
+    half the static deflection at the full voltage; the start's small transient is damped
+    (rho_inf = 0, Rayleigh zeta_1 = 1/2)."""
+    V = 1000.0
+    f1 = _first_frequency_Hz(_bilayer(V))
+    f = f1 / 20
+    wave = {"kind": "sine", "amplitude": 1.0, "frequency_Hz": f, "periods": 1}
+    case = _bilayer(V, waveform=wave, increments=4)
+    case["dynamics"] = {
+        "rho_inf": 0.0, "alpha_per_s": 2 * np.pi * f1, "time_step_s": 1 / f / 16,
+        "velocities": True,
+    }  # fmt: skip
+    r = solve_case(case)
+    assert r["status"] == "completed", r["message"]
+    last = r["steps"][-1]
+    static = solve_case(_bilayer(V))["steps"][-1]["tip_uz_mm"]
+    assert last["amplitude_tip_uz_mm"] == pytest.approx(abs(static) / 2, rel=2e-2)
+    assert "tip_vz_mm_per_s" in last and "amplitude_tip_uz_mm" not in r["steps"][0]
+    assert last["time_s"] == pytest.approx(1 / f)
+    prov = r["provenance"]["dynamics"]["voltage"]
+    assert prov["time_step_s"] == pytest.approx(1 / f / 16) and prov["steps"] >= 16
+
+
+# ---------------------------------------------------------------------- bad input
+SINE = {"kind": "sine", "amplitude": 1.0, "frequency_Hz": 20}
+HELD = {"ramp_s": 0.0, "hold_s": 1.0}
+
+
+@pytest.mark.parametrize(
+    "patch, field, words",
+    [
+        ({"dynamics": {}}, "dynamics", "needs time"),
+        (
+            {"loading": {"waveform": {**SINE, "periods": 2}}, "dynamics": {"time_step_s": 0.01}},
+            "dynamics.time_step_s",
+            "1/8 of its period",
+        ),
+        ({"loading": HELD, "dynamics": {"rho_inf": 1.5}}, "dynamics.rho_inf", ""),
+        ({"loading": HELD, "dynamics": {"scheme": "hht"}}, "dynamics.scheme", ""),
+        ({"loading": {"waveform": SINE}}, "loading", "needs a duration"),
+        ({"loading": {"waveform": {**SINE, "periods": 2}, "hold_s": 1.0}}, "loading", "not both"),
+    ],
+)
+def test_bad_dynamics_input_is_one_line_naming_the_field(patch, field, words):
+    with pytest.raises(CaseError) as err:
+        resolve_case({"problem": "bilayer", **patch})
+    msg = str(err.value)
+    assert msg.startswith(field) and words in msg and "\n" not in msg
+
+
+def test_dynamics_needs_a_density(monkeypatch):
+    from frde.solver import modes
+
+    monkeypatch.delitem(modes.PRESET_DENSITY_kg_m3, "silicone")
+    case = {"problem": "bilayer", "loading": {"ramp_s": 0.0, "hold_s": 1.0}, "dynamics": {}}
+    with pytest.raises(CaseError, match=r"passive.density_kg_m3: \[dynamics\] needs a density"):
+        resolve_case(case)
+
+
+def test_pure_shear_has_no_dynamics():
+    with pytest.raises(CaseError, match="dynamics: unknown field"):
+        resolve_case({"problem": "pure_shear", "dynamics": {}})
