@@ -23,6 +23,9 @@ Which plots appear depends on what the study's cases are:
   as lines, the no-fibre cases as horizontal lines; a case whose field rises with no peak is
   an ``x`` on the axis).
 
+- a sine drive ([dynamics], ``loading.waveform = {kind = "sine", ...}``):
+  ``amplitude-vs-frequency.png``, each case's ``amplitude_KEY`` (its last step: the last
+  period's amplitude) against its drive frequency (a frequency-response curve);
 - time loading (steps with ``time_s``): ``tip-deflection-vs-time.png``,
   ``blocking-force-vs-time.png`` (bilayer) and ``film-stretch-vs-time.png`` (film): creep and
   relaxation curves against time.
@@ -455,6 +458,42 @@ def _frequencies(ax, outcomes: list[CaseOutcome]) -> int:
     return n
 
 
+def drive_frequency_Hz(case: Any) -> float | None:
+    """The frequency of a case's sine drive (loading.waveform = {kind = "sine", ...})."""
+    sine = getattr(getattr(case, "loading", None), "sine", None)
+    return None if sine is None else float(sine.frequency_Hz)
+
+
+def _amplitudes(ax, outcomes: list[CaseOutcome]) -> int:
+    """[dynamics] under a sine drive: each case's last-period amplitudes (``amplitude_KEY``
+    of its last step) against its drive frequency, one line per amplitude key and group of
+    the other parameters (a frequency-response curve); a case that did not complete is left
+    out (its amplitude is None)."""
+    groups: dict[tuple[str, str], list[tuple[float, float]]] = {}
+    for o in outcomes:
+        f = drive_frequency_Hz(o.case)
+        steps = (o.result or {}).get("steps", [])
+        if f is None or not steps:
+            continue
+        rest = ", ".join(
+            f"{p.rsplit('.', 1)[-1]}={_fmt_param(v)}"
+            for p, v in o.params.items()
+            if p != "loading.waveform.frequency_Hz"
+        )
+        for k, v in steps[-1].items():
+            if k.startswith("amplitude_") and isinstance(v, int | float):
+                groups.setdefault((k.removeprefix("amplitude_"), rest), []).append((f, float(v)))
+    for (key, rest), pts in sorted(groups.items()):
+        pts.sort()
+        xs, ys = np.array(pts).T
+        ax.plot(xs, ys, "-o", ms=4, label=f"{key}{' (' + rest + ')' if rest else ''}")
+    if groups:
+        ax.set(xlabel="drive frequency (Hz)", ylabel="amplitude over the last period")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize="small")
+    return len(groups)
+
+
 def write_plots(outcomes: Iterable[CaseOutcome], out_dir: str | Path, name: str = "") -> list[Path]:
     """Write every plot that the outcomes support into ``out_dir``; returns the files."""
     out_dir = Path(out_dir)
@@ -546,6 +585,11 @@ def write_plots(outcomes: Iterable[CaseOutcome], out_dir: str | Path, name: str 
             "frequencies-vs-voltage",
             "natural frequencies about the loaded state ([modes])",
             lambda ax: _frequencies(ax, outcomes),
+        ),
+        (
+            "amplitude-vs-frequency",
+            "frequency response: the last period's amplitude under a sine drive",
+            lambda ax: _amplitudes(ax, outcomes),
         ),
     ]
     plots += [

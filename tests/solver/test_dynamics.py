@@ -175,9 +175,10 @@ COARSE = {"elements_length": 6, "elements_width": 2, "elements_per_layer": 1}
 
 
 def _bilayer(voltage_V: float, **loading) -> dict:
+    """A coarse bilayer without fibres (90-degree fibres sit at the switch of their
+    tension-only law in a near-flat strip: a kink in the tangent, docs/dynamics.md)."""
     return {
         "problem": "bilayer",
-        "active": {"fiber_angle_deg": 90.0},
         "mesh": COARSE,
         "loading": {"voltage_V": voltage_V, "increments": 2, **loading},
     }
@@ -215,7 +216,7 @@ def test_large_voltage_step_settles_to_the_static_answer():
     static, dyn = _settles(3000.0, 3.0)
     assert dyn["status"] == "completed", dyn["message"]
     end, ref = dyn["steps"][-1]["tip_uz_mm"], static["steps"][-1]["tip_uz_mm"]
-    assert abs(ref) > 30.0 and end == pytest.approx(ref, rel=1e-4)
+    assert abs(ref) > 10.0 and end == pytest.approx(ref, rel=1e-4)
 
 
 def test_slow_sine_drive_amplitude_is_the_static_half_stroke():
@@ -282,3 +283,19 @@ def test_dynamics_needs_a_density(monkeypatch):
 def test_pure_shear_has_no_dynamics():
     with pytest.raises(CaseError, match="dynamics: unknown field"):
         resolve_case({"problem": "pure_shear", "dynamics": {}})
+
+
+@pytest.mark.slow
+def test_potential_model_step_settles_with_gauss_law_at_every_step():
+    """electric.model = "potential", rho_inf = 0.8 (af > 0: the massless potentials are solved
+    again at t_{n+1}): the tip and the electrode's charge settle to the static answer."""
+    case = {**_bilayer(1000.0), "electric": {"model": "potential"}}
+    static = solve_case(case)["steps"][-1]
+    f1 = _first_frequency_Hz(case)
+    dyn = {**_bilayer(1000.0, ramp_s=0.0, hold_s=3.0 / f1), "electric": {"model": "potential"}}
+    dyn["dynamics"] = {"rho_inf": 0.8, "alpha_per_s": 4 * np.pi * f1}
+    r = solve_case(dyn)
+    assert r["status"] == "completed", r["message"]
+    end = r["steps"][-1]
+    assert end["tip_uz_mm"] == pytest.approx(static["tip_uz_mm"], rel=1e-4)
+    assert end["charge_C"] == pytest.approx(static["charge_C"], rel=1e-5)

@@ -1,0 +1,68 @@
+"""Transient cost benchmark (not a test): the B3a bilayer (free tip, 90-degree fibres, its
+default mesh) under a voltage step held for 20 periods of its first bending mode, with the
+default [dynamics] (generalized-alpha, rho_inf = 0.8, dt = T1 / 30: 600 steps) and light
+Rayleigh damping (zeta_1 = 0.02). Prints the wall time of the solve, the steps, the Newton
+iterations and the tangents (factorizations) it took, and the tip at the end.
+
+    python benchmarks/transient_speed.py [--voltage 1000] [--periods 20] [--coarse]
+
+``--coarse``: the 6 x 2 x 1 mesh of the frequency-response study instead of the default.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+
+
+def case(voltage_V: float, periods: float, coarse: bool, f1_Hz: float | None) -> dict:
+    c: dict = {
+        "problem": "bilayer",
+        "active": {"fiber_angle_deg": 90.0},
+        "loading": {"voltage_V": voltage_V, "increments": 20},
+    }
+    if coarse:
+        c["mesh"] = {"elements_length": 6, "elements_width": 2, "elements_per_layer": 1}
+    if f1_Hz is not None:
+        c["loading"].update(ramp_s=0.0, hold_s=periods / f1_Hz)
+        c["dynamics"] = {"alpha_per_s": 2 * 0.02 * 2 * math.pi * f1_Hz}
+    return c
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--voltage", type=float, default=1000.0)
+    ap.add_argument("--periods", type=float, default=20.0)
+    ap.add_argument("--coarse", action="store_true")
+    args = ap.parse_args()
+    from frde.solver.run import solve_case
+
+    modes = case(0.0, 0, args.coarse, None)
+    modes.update(modes={"count": 1}, loading={"voltage_V": 0.0, "increments": 1})
+    f1 = solve_case(modes)["steps"][-1]["frequency_1_Hz"]
+    t = time.perf_counter()
+    res = solve_case(case(args.voltage, args.periods, args.coarse, f1))
+    wall = time.perf_counter() - t
+    prov = res["provenance"]
+    dyn = prov["dynamics"]["voltage"]
+    print(json.dumps({
+        "status": res["status"],
+        "message": res["message"],
+        "dofs": prov["dofs"],
+        "f1_Hz": round(f1, 5),
+        "periods": args.periods,
+        "wall_s": round(wall, 2),
+        "steps": dyn["steps"],
+        "steps_failed": dyn["steps_failed"],
+        "time_step_s": dyn["time_step_s"],
+        "newton_iterations": prov["newton_iterations"],
+        "tangents": prov["work"].get("factorizations"),
+        "residuals": prov["work"].get("residual_assemblies"),
+        "tip_uz_mm_end": res["steps"][-1]["tip_uz_mm"],
+    }, indent=1))  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
