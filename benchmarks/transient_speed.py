@@ -1,12 +1,15 @@
-"""Transient cost benchmark (not a test): the B3a bilayer (free tip, 90-degree fibres, its
-default mesh) under a voltage step held for 20 periods of its first bending mode, with the
+"""Transient cost benchmark (not a test): the B3 bilayer (free tip, no fibres, its default
+mesh 30 x 4 x 1, 2763 DOFs) under a voltage step held for 20 periods of its first bending
+mode, with the
 default [dynamics] (generalized-alpha, rho_inf = 0.8, dt = T1 / 30: 600 steps) and light
 Rayleigh damping (zeta_1 = 0.02). Prints the wall time of the solve, the steps, the Newton
 iterations and the tangents (factorizations) it took, and the tip at the end.
 
-    python benchmarks/transient_speed.py [--voltage 1000] [--periods 20] [--coarse]
+    python benchmarks/transient_speed.py [--voltage 1000] [--periods 20] [--coarse] [--fibres 90]
 
-``--coarse``: the 6 x 2 x 1 mesh of the frequency-response study instead of the default.
+``--coarse``: the 6 x 2 x 1 mesh of the frequency-response study instead of the default;
+``--fibres 90``: B3a's 90-degree fibres (in the near-flat strip they sit at the switch of
+their tension-only law, and the kink in the tangent costs Newton iterations: docs/dynamics.md).
 """
 
 from __future__ import annotations
@@ -17,10 +20,10 @@ import math
 import time
 
 
-def case(voltage_V: float, periods: float, coarse: bool, f1_Hz: float | None) -> dict:
+def case(voltage_V, periods, coarse: bool, f1_Hz: float | None, fibres=None) -> dict:
     c: dict = {
         "problem": "bilayer",
-        "active": {"fiber_angle_deg": 90.0},
+        "active": {"fiber_angle_deg": fibres},
         "loading": {"voltage_V": voltage_V, "increments": 20},
     }
     if coarse:
@@ -36,14 +39,15 @@ def main() -> None:
     ap.add_argument("--voltage", type=float, default=1000.0)
     ap.add_argument("--periods", type=float, default=20.0)
     ap.add_argument("--coarse", action="store_true")
+    ap.add_argument("--fibres", type=float, default=None, help="fibre angle (deg)")
     args = ap.parse_args()
     from frde.solver.run import solve_case
 
-    modes = case(0.0, 0, args.coarse, None)
+    modes = case(0.0, 0, args.coarse, None, args.fibres)
     modes.update(modes={"count": 1}, loading={"voltage_V": 0.0, "increments": 1})
     f1 = solve_case(modes)["steps"][-1]["frequency_1_Hz"]
     t = time.perf_counter()
-    res = solve_case(case(args.voltage, args.periods, args.coarse, f1))
+    res = solve_case(case(args.voltage, args.periods, args.coarse, f1, args.fibres))
     wall = time.perf_counter() - t
     prov = res["provenance"]
     dyn = prov["dynamics"]["voltage"]
@@ -51,6 +55,7 @@ def main() -> None:
         "status": res["status"],
         "message": res["message"],
         "dofs": prov["dofs"],
+        "fibres_deg": args.fibres,
         "f1_Hz": round(f1, 5),
         "periods": args.periods,
         "wall_s": round(wall, 2),

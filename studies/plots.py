@@ -588,7 +588,7 @@ def write_plots(outcomes: Iterable[CaseOutcome], out_dir: str | Path, name: str 
         ),
         (
             "amplitude-vs-frequency",
-            "frequency response: the last period's amplitude under a sine drive",
+            "frequency response (sine drive)",
             lambda ax: _amplitudes(ax, outcomes),
         ),
     ]
