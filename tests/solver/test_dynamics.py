@@ -299,3 +299,24 @@ def test_potential_model_step_settles_with_gauss_law_at_every_step():
     end = r["steps"][-1]
     assert end["tip_uz_mm"] == pytest.approx(static["tip_uz_mm"], rel=1e-4)
     assert end["charge_C"] == pytest.approx(static["charge_C"], rel=1e-5)
+
+
+def test_velocities_in_steps_and_fields_obey_the_trapezoidal_rule(tmp_path):
+    """Newmark's average acceleration makes (u_{n+1} - u_n) / dt = (v_n + v_{n+1}) / 2 at
+    every node: the velocities written to fields.h5 (and the tip's step key) satisfy it."""
+    from frde.solver.fem.io import read_results
+
+    dt = 0.05
+    case = _bilayer(1000.0, ramp_s=0.0, hold_s=4 * dt, increments=4)
+    case["dynamics"] = {"scheme": "newmark", "time_step_s": dt, "velocities": True}
+    r = solve_case(case, fields_path=tmp_path / "f.h5")
+    assert r["status"] == "completed", r["message"]
+    f = read_results(tmp_path / "f.h5")
+    u, v = f["displacement_mm"], f["node_fields"]["velocity_mm_per_s"]
+    assert u.shape == v.shape and len(u) == 5  # t = 0 and four steps
+    assert np.abs(v[0]).max() == 0.0 and np.abs(v[1]).max() > 0  # at rest, then moving
+    lhs, rhs = (u[1:] - u[:-1]) / dt, 0.5 * (v[1:] + v[:-1])
+    assert np.abs(lhs - rhs).max() <= 1e-9 * np.abs(rhs).max()
+    tip = [s["tip_vz_mm_per_s"] for s in r["steps"]]
+    assert np.allclose(np.diff([s["tip_uz_mm"] for s in r["steps"]]) / dt,
+                       0.5 * (np.array(tip[1:]) + tip[:-1]), rtol=1e-9, atol=0)  # fmt: skip
