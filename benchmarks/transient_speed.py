@@ -5,9 +5,12 @@ default [dynamics] (generalized-alpha, rho_inf = 0.8, dt = T1 / 30: 600 steps) a
 Rayleigh damping (zeta_1 = 0.02). Prints the wall time of the solve, the steps, the Newton
 iterations and the tangents (factorizations) it took, and the tip at the end.
 
-    python benchmarks/transient_speed.py [--voltage 1000] [--periods 20] [--coarse] [--fibres 90]
+    python benchmarks/transient_speed.py [--voltage 1000] [--periods 20] [--coarse]
+        [--fibres 90] [--rho-inf 0.8] [--drive step|sine]
 
-``--coarse``: the 6 x 2 x 1 mesh of the frequency-response study instead of the default;
+``--drive sine``: lam = sin(pi f1 t) instead of the step (the field squared drives the
+first mode at resonance, from a smooth start). ``--coarse``: the 6 x 2 x 1 mesh of the
+frequency-response study instead of the default;
 ``--fibres 90``: B3a's 90-degree fibres (in the near-flat strip they sit at the switch of
 their tension-only law, and the kink in the tangent costs Newton iterations: docs/dynamics.md).
 """
@@ -20,7 +23,9 @@ import math
 import time
 
 
-def case(voltage_V, periods, coarse: bool, f1_Hz: float | None, fibres=None) -> dict:
+def case(
+    voltage_V, periods, coarse: bool, f1_Hz: float | None, fibres=None, rho_inf=0.8, drive="step"
+) -> dict:
     c: dict = {
         "problem": "bilayer",
         "active": {"fiber_angle_deg": fibres},
@@ -29,8 +34,12 @@ def case(voltage_V, periods, coarse: bool, f1_Hz: float | None, fibres=None) -> 
     if coarse:
         c["mesh"] = {"elements_length": 6, "elements_width": 2, "elements_per_layer": 1}
     if f1_Hz is not None:
-        c["loading"].update(ramp_s=0.0, hold_s=periods / f1_Hz)
-        c["dynamics"] = {"alpha_per_s": 2 * 0.02 * 2 * math.pi * f1_Hz}
+        if drive == "sine":  # lam = sin(pi f1 t): the field squared drives at f1
+            sine = {"kind": "sine", "amplitude": 1.0, "frequency_Hz": f1_Hz / 2}
+            c["loading"]["waveform"] = {**sine, "periods": periods / 2}
+        else:
+            c["loading"].update(ramp_s=0.0, hold_s=periods / f1_Hz)
+        c["dynamics"] = {"alpha_per_s": 2 * 0.02 * 2 * math.pi * f1_Hz, "rho_inf": rho_inf}
     return c
 
 
@@ -40,6 +49,8 @@ def main() -> None:
     ap.add_argument("--periods", type=float, default=20.0)
     ap.add_argument("--coarse", action="store_true")
     ap.add_argument("--fibres", type=float, default=None, help="fibre angle (deg)")
+    ap.add_argument("--rho-inf", type=float, default=0.8)
+    ap.add_argument("--drive", choices=["step", "sine"], default="step")
     args = ap.parse_args()
     from frde.solver.run import solve_case
 
@@ -47,7 +58,9 @@ def main() -> None:
     modes.update(modes={"count": 1}, loading={"voltage_V": 0.0, "increments": 1})
     f1 = solve_case(modes)["steps"][-1]["frequency_1_Hz"]
     t = time.perf_counter()
-    res = solve_case(case(args.voltage, args.periods, args.coarse, f1, args.fibres))
+    res = solve_case(
+        case(args.voltage, args.periods, args.coarse, f1, args.fibres, args.rho_inf, args.drive)
+    )
     wall = time.perf_counter() - t
     prov = res["provenance"]
     dyn = prov["dynamics"]["voltage"]
@@ -56,6 +69,8 @@ def main() -> None:
         "message": res["message"],
         "dofs": prov["dofs"],
         "fibres_deg": args.fibres,
+        "drive": args.drive,
+        "rho_inf": args.rho_inf,
         "f1_Hz": round(f1, 5),
         "periods": args.periods,
         "wall_s": round(wall, 2),
