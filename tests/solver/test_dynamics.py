@@ -320,3 +320,41 @@ def test_velocities_in_steps_and_fields_obey_the_trapezoidal_rule(tmp_path):
     tip = [s["tip_vz_mm_per_s"] for s in r["steps"]]
     assert np.allclose(np.diff([s["tip_uz_mm"] for s in r["steps"]]) / dt,
                        0.5 * (np.array(tip[1:]) + tip[:-1]), rtol=1e-9, atol=0)  # fmt: skip
+
+
+def test_mesh_case_reactions_carry_inertia_momentum_balance(tmp_path):
+    """A mesh case (hex20 bar from a gmsh file, clamped at X = 0, a dead force on X = 10
+    applied at t = 0): the reported clamp reaction includes inertia, so the momentum
+    P_z = sum M v_z (the velocities of fields.h5, the mass built here) obeys Newmark's
+    (P_{n+1} - P_n) / dt = ((F + R)_n + (F + R)_{n+1}) / 2 with R the clamp's reaction."""
+    from frde.solver.fem.io import read_results
+    from mesh_files import faces_on, write_gmsh
+
+    mesh = layered_box(np.linspace(0, 10, 5), np.linspace(0, 1, 2), [("body", [0.0, 1.0])])
+    path = write_gmsh(tmp_path / "bar.msh", mesh, {
+        "x0": faces_on(mesh, lambda x, y, z: np.isclose(x, 0.0)),
+        "x1": faces_on(mesh, lambda x, y, z: np.isclose(x, 10.0)),
+    })  # fmt: skip
+    F, dt = 1e-4, 2e-3
+    case = {
+        "problem": "mesh", "geometry": {"mesh_file": str(path)},
+        "regions": {"body": {"material": "silicone", "bulk_modulus_MPa": 1.0}},
+        "boundary": [{"set": "x0", "fix": ["x", "y", "z"]}, {"set": "x1", "force_N": {"z": F}}],
+        "reaction": [{"name": "clamp", "set": "x0", "component": "z"}],
+        "loading": {"ramp_s": 0.0, "hold_s": 10 * dt, "increments": 10},
+        "dynamics": {"scheme": "newmark", "time_step_s": dt, "velocities": True},
+    }  # fmt: skip
+    r = solve_case(case, fields_path=tmp_path / "f.h5")
+    assert r["status"] == "completed", r["message"]
+    f = read_results(tmp_path / "f.h5")
+    asm = Assembler(f["mesh"], {"body": MaterialRegion(f["mesh"].regions["body"], preset(
+        "silicone"), np.zeros(3))})  # fmt: skip
+    (Me,) = element_masses(asm, {"body": RHO_T_MM3})
+    m_ab = Me[:, 0 : 3 * 20 : 3, 0 : 3 * 20 : 3]  # the scalar mass of each element
+    weights = np.zeros(f["mesh"].n_nodes)
+    np.add.at(weights, f["mesh"].cells, m_ab.sum(axis=1))  # sum_a m_ab: the row sums
+    P = f["node_fields"]["velocity_mm_per_s"][:, :, 2] @ weights  # (n_steps,) t mm/s
+    Pdot = F + np.array([s["clamp_N"] for s in r["steps"]])
+    assert abs(P[-1]) > 0 and abs(Pdot).max() > 1e-3 * F  # it moves, inertia matters
+    lhs, rhs = np.diff(P) / dt, 0.5 * (Pdot[1:] + Pdot[:-1])
+    assert np.abs(lhs - rhs).max() <= 1e-6 * np.abs(rhs).max()
