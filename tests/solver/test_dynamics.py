@@ -358,3 +358,22 @@ def test_mesh_case_reactions_carry_inertia_momentum_balance(tmp_path):
     assert abs(P[-1]) > 0 and abs(Pdot).max() > 1e-3 * F  # it moves, inertia matters
     lhs, rhs = np.diff(P) / dt, 0.5 * (Pdot[1:] + Pdot[:-1])
     assert np.abs(lhs - rhs).max() <= 1e-6 * np.abs(rhs).max()
+
+
+@pytest.mark.slow
+def test_maxwell_branches_damp_and_relax_to_the_long_time_answer():
+    """Both layers with a Maxwell branch (tau = 0.3 T1; no Rayleigh damping): the history is
+    committed per time step, the branches damp the step response and, at 10 T1 >> tau, the
+    tip is the relaxed elastic answer (branches = []) within 1 % (0.36 % measured: what is
+    left is a slowly decaying oscillation about it)."""
+    f1 = _first_frequency_Hz(_bilayer(1000.0))
+    branches = [{"mu_MPa": 0.1, "tau_s": 0.3 / f1}]
+    relaxed = solve_case(_bilayer(1000.0))["steps"][-1]["tip_uz_mm"]
+    case = _bilayer(1000.0, ramp_s=0.0, hold_s=10.0 / f1, increments=5)
+    case.update(active={"branches": branches}, passive={"branches": branches})
+    case["dynamics"] = {"rho_inf": 0.0}
+    r = solve_case(case)
+    assert r["status"] == "completed", r["message"]
+    tips = np.array([s["tip_uz_mm"] for s in r["steps"]])
+    assert tips[-1] == pytest.approx(relaxed, rel=1e-2)
+    assert np.all(np.abs(tips[1:] / relaxed - 1) < 0.5)  # damped: no free ringing about 0
