@@ -6,8 +6,6 @@ from __future__ import annotations
 
 import argparse
 
-from frde.service.settings import Settings
-
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -33,6 +31,7 @@ def _size(n: int) -> str:
 
 def gc(args: argparse.Namespace) -> int:
     from frde.service import retention
+    from frde.service.settings import Settings
     from frde.service.store import Store
 
     age_s = retention.parse_age(args.older_than)

@@ -6,14 +6,14 @@ from __future__ import annotations
 
 import argparse
 import logging
-import multiprocessing as mp
 import os
-import secrets
 import signal
 import sys
 import threading
+from typing import TYPE_CHECKING
 
-from frde.service.settings import Settings
+if TYPE_CHECKING:  # the settings (pydantic-settings) load when a command runs, not at `frde`
+    from frde.service.settings import Settings
 
 log = logging.getLogger("frde.serve")
 
@@ -89,6 +89,8 @@ class WorkerPool:
 
     def __init__(self, settings: Settings, n: int):
         self.settings, self.n = settings, n
+        import multiprocessing as mp
+
         self._ctx = mp.get_context("spawn")
         self._procs: list = []
         self._stop = threading.Event()
@@ -206,6 +208,8 @@ def _pool(settings: Settings, n: int | None, dask: str | None, default: int):
 
 def _settings(args: argparse.Namespace, **extra) -> Settings:
     """The ``FRDE_*`` environment with the options given on the command line on top."""
+    from frde.service.settings import Settings
+
     return Settings.from_env(data=args.data, **extra)
 
 
@@ -232,6 +236,8 @@ def serve(args: argparse.Namespace) -> int:
 
     token = args.token
     if token == "":
+        import secrets
+
         token = secrets.token_urlsafe(24)
         print(f"frde serve: token {token}", file=sys.stderr, flush=True)
     settings = serve_settings(args, token)

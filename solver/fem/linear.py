@@ -11,8 +11,11 @@ modes of each stage's reduced unknowns before its first matrix.
 
 from __future__ import annotations
 
+import ctypes
+import functools
 import os
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 import scipy.sparse as sp
@@ -27,6 +30,53 @@ def _scipy_factor() -> Factor:
         return lu.solve
 
     return factor
+
+
+SINGLE_THREAD_BELOW_UNKNOWNS = 20_000
+"""PARDISO runs on one MKL thread below this many unknowns: on a small system the threads'
+start-up and synchronisation outweigh their work (B3a's 2.5k unknowns on 2 cores: the
+back-substitution 0.5 ms on one thread against 1.4-2.2 ms on two, the factorization no
+slower)."""
+
+
+def _mkl_rt_path() -> str | None:
+    """MKL's runtime library from the ``mkl`` wheel's own file list (None: not found).
+
+    pypardiso otherwise looks for it with ``ctypes.util.find_library`` (a subprocess) and then
+    a recursive glob of the whole environment, at its import and again for every solver
+    handle: 0.2-0.5 s each, measured here."""
+    from importlib import metadata
+
+    try:
+        files = metadata.files("mkl") or []
+    except metadata.PackageNotFoundError:
+        return None
+    for f in sorted((f for f in files if "mkl_rt" in f.name), key=lambda f: len(str(f))):
+        path = Path(str(f.locate())).resolve()
+        if path.is_file():
+            return str(path)
+    return None
+
+
+@functools.cache
+def _pypardiso():
+    """pypardiso, imported once per process, told where MKL is ($PYPARDISO_MKL_RT, which
+    pypardiso reads at each handle it makes) unless the environment says so already."""
+    if not os.environ.get("PYPARDISO_MKL_RT"):
+        path = _mkl_rt_path()
+        if path is not None:
+            os.environ["PYPARDISO_MKL_RT"] = path
+    import pypardiso
+
+    return pypardiso
+
+
+def _mkl_threads_local(libmkl, n: int) -> int:
+    """Set MKL's thread count for the calling thread (0: back to the global setting); returns
+    the previous local setting."""
+    fn = libmkl.MKL_Set_Num_Threads_Local
+    fn.restype, fn.argtypes = ctypes.c_int, [ctypes.c_int]
+    return int(fn(n))
 
 
 class _PardisoSymmetric:
@@ -45,7 +95,7 @@ class _PardisoSymmetric:
     takes_upper_triangle = True
 
     def __init__(self, indefinite: bool = False):
-        import pypardiso
+        pypardiso = _pypardiso()
         from pypardiso.pardiso_wrapper import PyPardisoError
 
         self._pypardiso = pypardiso
@@ -53,6 +103,7 @@ class _PardisoSymmetric:
         self.mtype = -2 if indefinite else 2
         self.solver = self._new_solver()
         self.pattern: tuple[np.ndarray, np.ndarray] | None = None
+        self.threads: int | None = None  # MKL threads of this handle, fixed at its first analysis
 
     def _new_solver(self):
         """A PARDISO handle for ``self.mtype`` with explicit settings: METIS ordering, no
@@ -68,6 +119,21 @@ class _PardisoSymmetric:
         s.iparm[20] = 1  # Bunch-Kaufman 1x1 and 2x2 pivots (symmetric indefinite)
         return s
 
+    def _call(self, phase: int, U: sp.csr_matrix, b: np.ndarray) -> np.ndarray:
+        """One PARDISO phase with this handle's MKL thread count (PARDISO must see the same
+        count in every phase of a factorization: a change between them crashes it)."""
+        s = self.solver
+        s.set_phase(phase)
+        if self.threads is None:
+            self.threads = 1 if U.shape[0] < SINGLE_THREAD_BELOW_UNKNOWNS else 0
+        if not self.threads:
+            return s._call_pardiso(U, b)
+        previous = _mkl_threads_local(s.libmkl, self.threads)
+        try:
+            return s._call_pardiso(U, b)
+        finally:
+            _mkl_threads_local(s.libmkl, previous)
+
     def _factorize(self, U: sp.csr_matrix) -> None:
         s = self.solver
         s._check_A(U)
@@ -76,11 +142,9 @@ class _PardisoSymmetric:
         )
         dummy = np.zeros((U.shape[0], 1))
         if not same:
-            s.set_phase(11)
-            s._call_pardiso(U, dummy)
+            self._call(11, U, dummy)
             self.pattern = (U.indptr.copy(), U.indices.copy())
-        s.set_phase(22)
-        s._call_pardiso(U, dummy)
+        self._call(22, U, dummy)
 
     def __call__(self, U: sp.csr_matrix):
         U.sort_indices()
@@ -92,13 +156,11 @@ class _PardisoSymmetric:
             self.solver.free_memory(everything=True)
             self.mtype = -2  # not positive definite: pivoting LDL^T from now on
             self.solver = self._new_solver()
-            self.pattern = None
+            self.pattern = self.threads = None
             self._factorize(U)
-        s = self.solver
 
         def solve(b: np.ndarray) -> np.ndarray:
-            s.set_phase(33)
-            return s._call_pardiso(U, np.asfortranarray(b.reshape(-1, 1)))[:, 0]
+            return self._call(33, U, np.asfortranarray(b.reshape(-1, 1)))[:, 0]
 
         return solve
 
@@ -212,12 +274,12 @@ class _AmgCG:
 
 
 def available() -> list[str]:
+    """The direct solvers that load here: "scipy", and "pardiso" when pypardiso finds MKL."""
     names = ["scipy"]
     try:
-        import pypardiso  # noqa: F401
-
+        _pypardiso()
         names.append("pardiso")
-    except ImportError:
+    except (ImportError, OSError):
         pass
     return names
 

@@ -45,7 +45,6 @@ from frde.solver.fem.assembly import NonPositiveJacobian
 from frde.solver.fem.stage import StageOutcome
 from frde.solver.fem.stepping.run import SolveRun
 from frde.solver.fem.system import StageSystem
-from scipy.optimize import brentq
 
 log = logging.getLogger("frde.continuation")
 
@@ -286,6 +285,8 @@ def _refine_limit(system, q_c, lam_c, w, tau, ds, g_end):
             raise ArithmeticError("no tangent")
         found[s] = (res.q, res.lam)
         return t[1]
+
+    from scipy.optimize import brentq  # here only: scipy.optimize costs ~0.1 s to import
 
     try:
         s_star = brentq(g, 0.0, ds, xtol=1e-13 * ds, rtol=4 * np.finfo(float).eps, maxiter=60)
