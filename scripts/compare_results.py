@@ -4,6 +4,8 @@ step tables: the check that a refactoring changed no answer.
     FRDE_LINEAR_SOLVER=scipy python scripts/compare_results.py --write before.json
     ... change the code ...
     FRDE_LINEAR_SOLVER=scipy python scripts/compare_results.py --compare before.json
+    ... or, after a change of the stepping (other Newton counts, the same answers):
+    ... --compare before.json --rtol 1e-6 --ignore newton_iterations
 
 SciPy's SuperLU is deterministic (PARDISO's threads may change the last bits, and with them
 a Newton count now and then), so compare under it. ``--compare`` prints each case's largest
@@ -91,6 +93,16 @@ def difference(a, b) -> float:
     return 0.0 if a == b else float("inf")
 
 
+def _without(result: dict, keys: list[str]) -> dict:
+    """The result with the step (and limit point) keys ``keys`` removed."""
+    if not keys:
+        return result
+    out = dict(result)
+    for part in ("steps", "limit_points"):
+        out[part] = [{k: v for k, v in s.items() if k not in keys} for s in result.get(part, [])]
+    return out
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     g = ap.add_mutually_exclusive_group(required=True)
@@ -98,6 +110,14 @@ def main() -> int:
     g.add_argument("--compare", metavar="JSON", help="solve them and compare with this file")
     ap.add_argument("--only", nargs="*", default=None, help="case names (default: all)")
     ap.add_argument("--rtol", type=float, default=0.0, help="accepted relative difference")
+    ap.add_argument(
+        "--ignore",
+        nargs="*",
+        default=[],
+        metavar="KEY",
+        help="step keys left out of the comparison, e.g. newton_iterations (a change of the "
+        "stepping changes the counts, not the answers)",
+    )
     args = ap.parse_args()
     names = args.only or list(CASES)
     results = run(names)
@@ -107,7 +127,11 @@ def main() -> int:
     before = json.loads(Path(args.compare).read_text())
     worst = 0.0
     for name in names:
-        d = difference(before[name], results[name]) if name in before else float("inf")
+        d = (
+            difference(_without(before[name], args.ignore), _without(results[name], args.ignore))
+            if name in before
+            else float("inf")
+        )
         worst = max(worst, d)
         print(f"{'identical' if d == 0 else f'{d:.2e}':>10}  {name}")
     return 0 if worst <= args.rtol else 1

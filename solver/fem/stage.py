@@ -52,6 +52,7 @@ class NewtonOptions:
     easy_iterations: int = 5
     line_search_steps: int = 4
     predictor_points: int = 4  # converged states the load-driven predictor extrapolates (cubic)
+    path_slopes: bool = True  # adaptive: Hermite predictor on the path's slopes (displacements)
     max_chord_steps: int = 3  # steps with an older factorization before a fresh tangent
     chord_contraction: float = 0.5  # a chord step must cut ||r|| by this factor to be kept
     linear_solver: str | None = None  # the direct solver: "scipy" | "pardiso" | None (auto)
@@ -103,6 +104,8 @@ class NewtonResult:
     reason: str  # why not converged ("" when converged)
     residual_norms: list[float] = field(default_factory=list)  # ||R|| per iterate, N
     reference: float = 0.0  # the force scale the residual is measured against, N
+    factor: Callable[[np.ndarray], np.ndarray] | None = None
+    """The factorized tangent at ``q`` (a solve(b) function; None: not computed there)."""
 
 
 @dataclass

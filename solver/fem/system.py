@@ -181,6 +181,20 @@ class StageSystem:
             return q_c, uf_c, r_c, ra_c, rr_c
         return None
 
+    def _polish(self, q_, dq, lam_, scale, f_ext, nr, uf, r):
+        """A converged iterate plus its last (small) Newton correction with the tangent at
+        that iterate, kept if its residual is not larger: the answer then no longer depends
+        on how close the path's predictor happened to start (the error left is of the order
+        of the correction squared). Returns (q, u_full, r)."""
+        q_n = q_ + dq
+        uf_n = self.state(q_n, lam_)
+        try:
+            r_n, _, _ = self.ctx.assemble(uf_n, scale, tangent=False)
+        except NonPositiveJacobian:
+            return q_, uf, r
+        nr_n = float(np.linalg.norm(self.dm.reduce(r_n) - f_ext))
+        return (q_n, uf_n, r_n) if nr_n <= nr else (q_, uf, r)
+
     def dirichlet_predictor(self, q_, lam0, lam1):
         """Linear response of the free unknowns to the change of the prescribed values
         (and loads) from lam0 to lam1: K dq = -(r(u0) - f_ext(lam1) + K_fp du_p). Without
@@ -202,7 +216,7 @@ class StageSystem:
         return q_ + dq if np.all(np.isfinite(dq)) else q_
 
     # ------------------------------------------------------------------ the Newton solve
-    def newton(self, q_start, lam_, constraint=None) -> NewtonResult:
+    def newton(self, q_start, lam_, constraint=None, exact_check=False) -> NewtonResult:
         """Newton's method on R(q, lam) = 0 from q_start.
 
         Without ``constraint`` lam is fixed: modified Newton (chord steps on an older
@@ -213,13 +227,21 @@ class StageSystem:
         unknown too: each iteration takes a fresh tangent, the two back-substitutions
         dq_r = -K^-1 R and dq_t = -K^-1 dR/dlam, and the step dq_r + dlam dq_t with the dlam
         the constraint picks. Converged: ||R|| <= rtol of the force scale and the next
-        correction <= utol of max |u| (or an increment at round-off)."""
+        correction <= utol of max |u| (or an increment at round-off).
+
+        ``exact_check``: that correction is measured with the tangent at the final iterate
+        itself, not the last (older) factorization: past a soft mode's stiffening the older
+        one can miss an error of 1e-4 of the displacements. The result then carries that
+        factorization (``NewtonResult.factor``: the tangent at the converged state)."""
         ctx, opt, dm, stage = self.ctx, self.ctx.opt, self.dm, self.stage
         history, length = ctx.history, ctx.length
         norms: list[float] = []
+        lu = None  # the factorization in use (of the current or an earlier state)
+        fresh = False  # lu is the tangent at the current iterate q_
 
         def out(ok, q_, its, uf, r, why, lam_out, fref=0.0):
-            return NewtonResult(ok, q_, lam_out, its, uf, r, why, norms, fref)
+            factor = lu if fresh else None
+            return NewtonResult(ok, q_, lam_out, its, uf, r, why, norms, fref, factor)
 
         scale = stage.field_scale(lam_)
         f_ext = dm.external_force(lam_)
@@ -232,7 +254,6 @@ class StageSystem:
         rr = dm.reduce(r) - f_ext
         r0 = float(np.linalg.norm(rr))
         dq_inf = np.inf
-        lu = None  # the factorization in use (of the current or an earlier state)
         chords = 0  # chord steps taken with it
         max_chords = opt.max_chord_steps if constraint is None else 0
         fref = r0
@@ -262,6 +283,12 @@ class StageSystem:
             if dq_inf <= 1e-12 * length and nr <= 1e-5 * fref and on_constraint:
                 return out(True, q_, it - 1, uf, r, "", lam_, fref)
             if nr <= opt.rtol * fref and on_constraint:
+                if exact_check and not fresh:
+                    try:
+                        _, _, Ke = ctx.assemble(uf, scale, forces=False)
+                    except NonPositiveJacobian as exc:
+                        return out(False, q_, it, uf, r, str(exc), lam_, fref)
+                    lu, fresh, chords = self.factor(Ke), True, 0
                 if lu is None:
                     return out(True, q_, it - 1, uf, r, "", lam_, fref)
                 # a small residual is not enough where the structure is soft (a free
@@ -271,23 +298,26 @@ class StageSystem:
                 if float(np.abs(dq).max(initial=0.0)) <= opt.utol * max(
                     float(np.abs(uf).max(initial=0.0)), 1e-9 * length
                 ):
+                    if fresh:  # the exact Newton correction is known: take it if it helps
+                        q_, uf, r = self._polish(q_, dq, lam_, scale, f_ext, nr, uf, r)
                     return out(True, q_, it - 1, uf, r, "", lam_, fref)
             # modified Newton: keep the factorization while chord steps contract the
             # residual well (each costs a residual and a back-substitution); else refresh
             step = None
-            if lu is not None and chords < max_chords:
+            if lu is not None and chords < max_chords and not fresh:
                 if dq is None:
                     dq = self.back_substitute(lu, -rr)
                 if np.all(np.isfinite(dq)):
                     step = self.chord_step(q_, dq, lam_, scale, f_ext, nr)
                 chords += 1
             if step is None:
-                try:
-                    _, _, Ke = ctx.assemble(uf, scale, forces=False)  # r is known
-                except NonPositiveJacobian as exc:
-                    return out(False, q_, it, uf, r, str(exc), lam_, fref)
-                lu = self.factor(Ke)
-                dq = self.back_substitute(lu, -rr)
+                if not fresh:  # (the exact check's tangent is at this iterate already)
+                    try:
+                        _, _, Ke = ctx.assemble(uf, scale, forces=False)  # r is known
+                    except NonPositiveJacobian as exc:
+                        return out(False, q_, it, uf, r, str(exc), lam_, fref)
+                    lu = self.factor(Ke)
+                    dq = self.back_substitute(lu, -rr)
                 chords = 0
                 if not np.all(np.isfinite(dq)):
                     return out(False, q_, it, uf, r, "singular tangent", lam_, fref)
@@ -315,6 +345,7 @@ class StageSystem:
             q_new = step[0]
             dq_inf = float(np.abs(q_new - q_).max(initial=0.0))
             q_, uf, r, r_abs, rr = step
+            fresh = False
         why = f"no convergence in {opt.max_iterations} iterations"
         return out(False, q_, opt.max_iterations, uf, r, why, lam_, fref)
 

@@ -179,7 +179,7 @@ def test_quadratic_convergence_in_a_large_rotation_step():
     for lam in np.arange(1, 10) / 9:
         e = [h["residual_norm"] / h["reference"] for h in res.history if np.isclose(h["lam"], lam)]
         tail = [(a, b) for a, b in zip(e[:-1], e[1:], strict=True) if a < 1e-2 and b > 1e-14]
-        assert len(e) >= 3 and tail, e
+        assert tail, e  # (the path's slope predictor may start inside the quadratic range)
         for a, b in tail:
             assert b <= 10.0 * a**2, e
 
@@ -314,6 +314,7 @@ def test_even_predictor_changes_the_work_not_the_answer():
     for even in (True, False):
         s = bilayer.build(case)
         s.stages[0].even_in_lam = even
+        s.options.path_slopes = False  # the value extrapolation (the slopes' is the next test)
         res = solve(Assembler(s.mesh, s.regions, quad_order=s.quad_order), s.stages, s.options)
         assert res.status == "completed"
         out[even] = (s.step_values(res.reports[-1])["tip_uz_mm"], res.counts["tangent_assemblies"])

@@ -44,15 +44,87 @@ def _even_odd_predictor(pts: list[tuple[float, np.ndarray]], lam: float, odd: np
     return q
 
 
+def hermite(points: list[tuple[float, np.ndarray, np.ndarray | None]], x: float) -> np.ndarray:
+    """The polynomial through the path points (x_i, q_i, dq/dx at x_i or None) that matches
+    every value and every slope given (its degree: their number less one), at x."""
+    x0 = points[-1][0]
+    scale = max(abs(xi - x0) for xi, _, _ in points) or 1.0
+    n = sum(1 + (d is not None) for _, _, d in points)
+    k = np.arange(n)
+    rows, data = [], []
+    for xi, qi, di in points:
+        t = (xi - x0) / scale
+        rows.append(t**k)
+        data.append(qi)
+        if di is not None:  # d/dx of t**k
+            rows.append(k * t ** np.maximum(k - 1, 0) / scale)
+            data.append(di)
+    # p(x) = sum_k c_k t(x)**k with V c = data, so p(x) = (V^-T e) . data, e = t(x)**k
+    w = np.linalg.solve(np.array(rows).T, ((x - x0) / scale) ** k)
+    out = np.zeros_like(points[-1][1])
+    for wi, di in zip(w, data, strict=True):
+        out += wi * di
+    return out
+
+
+def path_slope(system: StageSystem, q: np.ndarray, lam: float, factor) -> np.ndarray | None:
+    """dq/dlam along the equilibrium path at the converged (q, lam): -K^-1 dR/dlam, with
+    ``factor`` the factorized tangent there (None without one, or if it is not finite)."""
+    if factor is None:
+        return None
+    d = system.back_substitute(factor, -system.load_derivative(q, lam))
+    return d if np.all(np.isfinite(d)) else None
+
+
+SLOPE_POINTS = (1, 2, 3)
+"""The slope predictor's candidate sizes: the last 1 (the linear Taylor step), 2 (cubic
+Hermite) or 3 (quintic) converged points. Each increment uses the one that would have predicted
+the last converged state best: on a smooth path of large rotations (a bending bilayer) the
+higher orders cut the Newton iterations by half, across a kink of the response (tension-only
+fibres switching on) the linear step is the safe one."""
+
+
+def _hindcast(path, lam: float, q: np.ndarray, even: bool) -> int:
+    """The candidate of ``SLOPE_POINTS`` whose prediction from ``path`` (the points before
+    the new converged (lam, q)) is nearest q (max norm); the largest when none applies."""
+    best, best_err = SLOPE_POINTS[-1], np.inf
+    if len(path) < 2:  # only the start: nothing to tell the candidates apart
+        return best
+    for n in SLOPE_POINTS:
+        if len(path) < n:
+            continue
+        err = float(np.abs(_slope_predictor(path[-n:], lam, even) - q).max(initial=0.0))
+        if err < best_err:
+            best, best_err = n, err
+    return best
+
+
+def _slope_predictor(pts, lam: float, even: bool) -> np.ndarray:
+    """The Hermite extrapolation of converged (lam_i, q_i, dq/dlam_i or None) to lam; in
+    lam**2 when the response is even in lam (dq/d(lam**2) = dq/dlam / (2 lam))."""
+    if not even:
+        return hermite(pts, lam)
+    return hermite(
+        [(lv**2, qv, None if dv is None or lv <= 0 else dv / (2.0 * lv)) for lv, qv, dv in pts],
+        lam**2,
+    )
+
+
 def step(system: StageSystem, q: np.ndarray, run: SolveRun) -> StageOutcome:
     """Adaptive load stepping of one stage: increments grow on easy steps and are cut on
-    failures; predictors extrapolate the converged path (or, when prescribed values move, the
-    linear Dirichlet predictor)."""
+    failures; predictors extrapolate the converged path (with its slopes where every unknown
+    is a displacement), or take the linear Dirichlet predictor where prescribed values move
+    and no slope is known yet."""
     opt, stage = system.ctx.opt, system.stage
     lam = 0.0
     base = 1.0 / stage.n_reports
     dlam = base
-    path: list[tuple[float, np.ndarray]] = [(0.0, q.copy())]  # converged (lam, q) of this stage
+    # the converged (lam, q, dq/dlam or None) of this stage. Slopes where every unknown is a
+    # displacement (potentials, odd in lam, keep the value extrapolation): Newton then checks
+    # convergence with the tangent at its last iterate, whose factorization gives the slope
+    path: list[tuple[float, np.ndarray, np.ndarray | None]] = [(0.0, q.copy(), None)]
+    slopes = opt.path_slopes and not system.odd.any()
+    points = SLOPE_POINTS[-1]  # how many path points the slope predictor uses (hindcast)
     its_since_report = 0
     incs_since_report = 0
     for k in range(1, stage.n_reports + 1):
@@ -68,13 +140,16 @@ def step(system: StageSystem, q: np.ndarray, run: SolveRun) -> StageOutcome:
             lam_try = min(lam + dlam, target)
             if target - lam_try < 1e-3 * base:
                 lam_try = target
-            # prescribed displacements that move: the linear (Dirichlet) predictor from the
-            # converged state; loads and fields only: extrapolate the converged path (in
-            # lam**2 when the response is even in lam)
-            if system.moving:
+            # the converged path's Hermite extrapolation (in lam**2 when the response is even
+            # in lam) where slopes are known; prescribed displacements that move and no slope
+            # yet: the linear (Dirichlet) predictor from the converged state; else the
+            # Lagrange extrapolation of the converged values
+            if slopes and len(path) > 1:
+                q_pred = _slope_predictor(path[-points:], lam_try, stage.even_in_lam)
+            elif system.moving:
                 q_pred = system.dirichlet_predictor(q, lam, lam_try)
             elif len(path) > 1:
-                pts = path[-opt.predictor_points :]
+                pts = [(lv, qv) for lv, qv, _ in path[-opt.predictor_points :]]
                 if stage.even_in_lam:
                     q_pred = _even_odd_predictor(pts, lam_try, system.odd)
                 else:
@@ -85,7 +160,7 @@ def step(system: StageSystem, q: np.ndarray, run: SolveRun) -> StageOutcome:
                 q_pred = system.dirichlet_predictor(q, lam, lam_try)
             else:
                 q_pred = q
-            res = system.newton(q_pred, lam_try)
+            res = system.newton(q_pred, lam_try, exact_check=slopes)
             its = res.iterations
             its_since_report += its
             if not res.converged and q_pred is not q:  # retry without the predictor first
@@ -96,13 +171,17 @@ def step(system: StageSystem, q: np.ndarray, run: SolveRun) -> StageOutcome:
                     # potential into the elements next to the electrodes
                     q_start = q.copy()
                     q_start[system.odd] *= lam_try / lam
-                res = system.newton(q_start, lam_try)
+                res = system.newton(q_start, lam_try, exact_check=slopes)
                 its_since_report += res.iterations
                 its += res.iterations
             if res.converged:
                 log.info("%s: lam %.6g converged in %d iterations", stage.name, lam_try, its)
                 q, lam = res.q, lam_try
-                path.append((lam, q))
+                if slopes:
+                    points = _hindcast(path, lam, q, stage.even_in_lam)
+                    path.append((lam, q, path_slope(system, q, lam, res.factor)))
+                else:
+                    path.append((lam, q, None))
                 incs_since_report += 1
                 if its <= opt.easy_iterations:
                     dlam = min(dlam * opt.grow, base)
