@@ -165,7 +165,10 @@ def step(system: StageSystem, q: np.ndarray, run: SolveRun) -> StageOutcome:
             its_since_report += its
             if not res.converged and q_pred is not q:  # retry without the predictor first
                 q_start = q
-                if system.potential_moving and lam > 0:
+                if slopes and points > 1 and path[-1][2] is not None:
+                    # the path's higher-order extrapolation overshot: its linear step
+                    q_start = _slope_predictor(path[-1:], lam_try, stage.even_in_lam)
+                elif system.potential_moving and lam > 0:
                     # the free potentials scaled with the electrodes': from the converged
                     # ones, the first iterate would put the whole jump of the prescribed
                     # potential into the elements next to the electrodes
