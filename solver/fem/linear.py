@@ -164,6 +164,12 @@ class _PardisoSymmetric:
 
         return solve
 
+    def negative_eigenvalues(self) -> int:
+        """The number of negative eigenvalues of the last matrix factorized: 0 after a
+        Cholesky (it exists only for a positive-definite matrix), else the LDL^T's negative
+        pivots (Sylvester's inertia; PARDISO's iparm(23))."""
+        return 0 if self.mtype == 2 else int(self.solver.iparm[22])
+
 
 ITERATIVE_ABOVE_UNKNOWNS = 300_000
 """``[solver] linear = "auto"``: the iterative solver from this many reduced unknowns up (the

@@ -7,12 +7,19 @@ unknowns carry no mass: the shift-invert operator (K - sigma M)^-1 M of ARPACK (
 ``eigsh``, mode 3) needs M only positive semi-definite, and its iterates satisfy the
 potential rows of K x = omega^2 M x exactly (the potentials condensed implicitly).
 
+At shift 0 the factorization of K - 0 M is the tangent's: when the stepper hands over the
+Newton's own factorization at the converged state with its inertia (``Report.tangent``: the
+adaptive stepper with PARDISO), the eigen solve reuses it and costs only ARPACK's
+back-substitutions; otherwise this solver assembles K and factorizes it with its own handle.
+
 omega^2 in s^-2 (K in N/mm, M in t); a frequency f = sign(omega^2) sqrt(|omega^2|) / (2 pi)
 Hz, negative where omega^2 < 0 (an unstable state: past a loss of stability).
 """
 
 from __future__ import annotations
 
+import contextlib
+import functools
 import time
 from dataclasses import dataclass
 
@@ -23,6 +30,11 @@ from frde.solver.fem.linear import make_linear_solver
 
 EXTRA_MODES = 2
 """Eigenpairs computed beyond the count asked (the lowest ``count`` of them are kept)."""
+
+REUSE_NEWTON_FACTORIZATION = True
+"""Shift 0: use the Newton's factorization of the tangent at the report's state when the
+stepper hands it over (``Report.tangent``); False: always assemble and factorize anew (the
+benchmark's reference)."""
 
 ZERO_RELATIVE = 1e-4
 """A frequency below this fraction of the largest one found counts as zero (a rigid-body or
@@ -72,6 +84,8 @@ class ModeSolver:
         self.lin_name = linear_solver
         self._factor = None
         self._mass = None  # (pattern, reduced M) of the stage last asked
+        self.reuse = REUSE_NEWTON_FACTORIZATION
+        self.reused = 0  # eigen solves that reused it
 
     def _factory(self):
         """factor(A) -> (solve, the number of negative eigenvalues of A or None): SuperLU in
@@ -95,32 +109,34 @@ class ModeSolver:
         """The modes of a converged ``Report`` (it carries its ``StageSystem``)."""
         t0 = time.perf_counter()
         system = report.system
-        state = report.state if report.state is not None else report.u.ravel()
-        _, _, Ke = self.assembler.assemble(state, report.field_scale, tangent=True, forces=False)
-        K = system.pattern.matrix(Ke).tocsr()
         M = self.reduced_mass(system)
+        n = M.shape[0]
         n_mass = int((M.diagonal() > 0).sum())
         # a few more than asked: past a loss of stability, the negative omega^2 may be
         # farther from the shift than small positive ones, and the lowest are reported
-        k = min(self.count + EXTRA_MODES, n_mass - 1, K.shape[0] - 1)
+        k = min(self.count + EXTRA_MODES, n_mass - 1, n - 1)
         if k < 1:
             raise ValueError("modes: the stage has no free unknown that carries mass")
         sigma = (2.0 * np.pi * self.shift_Hz) ** 2
-        factor = self._factory()
-        try:
-            lu, negative = factor(K - sigma * M)
-        except RuntimeError:  # exactly singular at the shift (e.g. a free body at sigma = 0)
-            scale = float(np.abs(K.diagonal()).mean() / M.diagonal()[M.diagonal() > 0].mean())
-            sigma -= 1e-10 * scale
-            lu, negative = factor(K - sigma * M)
+        reuse = getattr(report, "tangent", None)
+        if self.reuse and sigma == 0.0 and reuse is not None and reuse[1] is not None:
+            # the Newton's own factorization of the tangent at this state, and its inertia:
+            # K - 0 M needs no assembly and no factorization of its own
+            (lu, negative), K = reuse, None
+            self.reused += 1
+        else:
+            lu, negative, K, sigma = self._factorize(report, M, sigma)
         # Sylvester and Haynsworth: the negative pivots of K - sigma M, less the massless
         # (potential) unknowns' block (negative definite), count the omega^2 below sigma
         unstable = None
         if negative is not None and sigma <= 0.0:
-            unstable = negative - (K.shape[0] - n_mass)
-        op = spla.LinearOperator(K.shape, matvec=lu, dtype=float)
-        v0 = np.random.default_rng(0).standard_normal(K.shape[0])  # reproducible
-        w, X = spla.eigsh(K, k=k, M=M, sigma=sigma, which="LM", OPinv=op, v0=v0, tol=1e-10)
+            unstable = negative - (n - n_mass)
+        op = spla.LinearOperator((n, n), matvec=lu, dtype=float)
+        if K is None:  # ARPACK's shift-invert mode multiplies by OPinv and M only, never K
+            K = spla.LinearOperator((n, n), matvec=_not_needed, dtype=float)
+        v0 = np.random.default_rng(0).standard_normal(n)  # reproducible
+        with _one_blas_thread():
+            w, X = spla.eigsh(K, k=k, M=M, sigma=sigma, which="LM", OPinv=op, v0=v0, tol=1e-10)
         if unstable is not None:  # a zero omega^2 (a rigid-body mode) may pivot either way
             f_all = np.sqrt(np.abs(w)) / (2.0 * np.pi)
             zero = (w < 0) & (f_all <= ZERO_RELATIVE * f_all.max(initial=0.0))
@@ -133,6 +149,22 @@ class ModeSolver:
         shapes = np.array([self._shape(system, X[:, j]) for j in range(len(w))])
         return Modes(f, w, shapes, time.perf_counter() - t0, unstable)
 
+    def _factorize(self, report, M, sigma: float):
+        """Assemble the tangent at the report's state and factorize K - sigma M with this
+        solver's own handle: (solve, negative eigenvalues or None, K, the shift used)."""
+        system = report.system
+        state = report.state if report.state is not None else report.u.ravel()
+        _, _, Ke = self.assembler.assemble(state, report.field_scale, tangent=True, forces=False)
+        K = system.pattern.matrix(Ke).tocsr()
+        factor = self._factory()
+        try:
+            lu, negative = factor(K - sigma * M)
+        except RuntimeError:  # exactly singular at the shift (e.g. a free body at sigma = 0)
+            scale = float(np.abs(K.diagonal()).mean() / M.diagonal()[M.diagonal() > 0].mean())
+            sigma -= 1e-10 * scale
+            lu, negative = factor(K - sigma * M)
+        return lu, negative, K, sigma
+
     def _shape(self, system, x) -> np.ndarray:
         """The displacement part of a reduced eigenvector, normalized: max |u| = 1, its
         largest component positive. (n_nodes, 3)."""
@@ -141,6 +173,45 @@ class ModeSolver:
         flat = u.ravel()
         big = int(np.argmax(np.abs(flat)))
         return u / flat[big] if flat[big] != 0 else u
+
+
+@functools.cache
+def _scipy_openblas():
+    """The OpenBLAS that SciPy's wheel bundles (ARPACK's BLAS), loaded already; None
+    elsewhere (another BLAS, a source build)."""
+    import ctypes
+    import glob
+    import os
+
+    import scipy
+
+    libs = os.path.join(os.path.dirname(os.path.dirname(scipy.__file__)), "scipy.libs")
+    for path in glob.glob(os.path.join(libs, "libscipy_openblas*.so*")):  # one folder
+        try:
+            fn = ctypes.CDLL(path).openblas_set_num_threads_local
+        except (OSError, AttributeError):
+            continue
+        fn.restype, fn.argtypes = ctypes.c_int, [ctypes.c_int]
+        return fn
+    return None
+
+
+@contextlib.contextmanager
+def _one_blas_thread():
+    """ARPACK's BLAS on one thread while it runs: its vectors are (n, ~20), far too small for
+    threads, and on a busy 2-core machine OpenBLAS's waiting threads made B3a's eigen solves
+    2.3x slower (dseupd 130 ms a call). Best effort: nothing where that library is not found."""
+    fn = _scipy_openblas()
+    previous = fn(1) if fn is not None else None
+    try:
+        yield
+    finally:
+        if fn is not None:
+            fn(previous)
+
+
+def _not_needed(x):
+    raise AssertionError("eigsh's shift-invert mode does not multiply by K")
 
 
 def symmetric_lu(A):

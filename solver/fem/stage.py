@@ -77,6 +77,10 @@ class Report:
     state: np.ndarray | None = None  # (ndof,) the flat unknowns (displacements, potentials)
     history: Any = None  # viscoelastic: the committed history (Assembler.history_snapshot)
     system: object | None = None  # the StageSystem it converged in (its constraints: modes)
+    tangent: Any = None
+    """(solve, negative): the factorized reduced tangent at this state and its number of
+    negative eigenvalues (None: unknown), or None. Valid only while the solve's linear solver
+    holds that factorization: in the report callback (the modes' shift-invert reuses it)."""
 
 
 @dataclass

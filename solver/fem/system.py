@@ -55,6 +55,12 @@ class SolveContext:
         finally:
             self.timings["assembly_s"] += time.perf_counter() - t
 
+    def negative_eigenvalues(self) -> int | None:
+        """The inertia of the last matrix the linear solver factorized (None: not known,
+        e.g. SuperLU's unsymmetric LU or the iterative solver)."""
+        fn = getattr(self.lin_factor, "negative_eigenvalues", None)
+        return None if fn is None else fn()
+
     def result(self, status, message, reports, limit_points=None) -> SolveResult:
         if hasattr(self.lin_factor, "iterations"):  # the iterative solver's Krylov iterations
             self.counts["krylov_iterations"] = int(self.lin_factor.iterations)
@@ -298,8 +304,11 @@ class StageSystem:
                 if float(np.abs(dq).max(initial=0.0)) <= opt.utol * max(
                     float(np.abs(uf).max(initial=0.0)), 1e-9 * length
                 ):
-                    if fresh:  # the exact Newton correction is known: take it if it helps
+                    if fresh and it == 1:  # the start was accepted as it came (a path
+                        # predictor within the tolerance): take the one correction known, so
+                        # that the answer does not depend on how close the predictor came
                         q_, uf, r = self._polish(q_, dq, lam_, scale, f_ext, nr, uf, r)
+                        fresh = False  # (the factorization is of the state before it)
                     return out(True, q_, it - 1, uf, r, "", lam_, fref)
             # modified Newton: keep the factorization while chord steps contract the
             # residual well (each costs a residual and a back-substitution); else refresh

@@ -127,6 +127,7 @@ def step(system: StageSystem, q: np.ndarray, run: SolveRun) -> StageOutcome:
     points = SLOPE_POINTS[-1]  # how many path points the slope predictor uses (hindcast)
     its_since_report = 0
     incs_since_report = 0
+    tangent = None  # (solve, negative eigenvalues) at the last converged state, or None
     for k in range(1, stage.n_reports + 1):
         target = k / stage.n_reports
         while lam < target - 1e-12:
@@ -160,6 +161,7 @@ def step(system: StageSystem, q: np.ndarray, run: SolveRun) -> StageOutcome:
                 q_pred = system.dirichlet_predictor(q, lam, lam_try)
             else:
                 q_pred = q
+            tangent = None  # a new factorization follows
             res = system.newton(q_pred, lam_try, exact_check=slopes)
             its = res.iterations
             its_since_report += its
@@ -183,6 +185,8 @@ def step(system: StageSystem, q: np.ndarray, run: SolveRun) -> StageOutcome:
                 if slopes:
                     points = _hindcast(path, lam, q, stage.even_in_lam)
                     path.append((lam, q, path_slope(system, q, lam, res.factor)))
+                    if res.factor is not None:  # the tangent there, for the report's modes
+                        tangent = (res.factor, system.ctx.negative_eigenvalues())
                 else:
                     path.append((lam, q, None))
                 incs_since_report += 1
@@ -206,6 +210,8 @@ def step(system: StageSystem, q: np.ndarray, run: SolveRun) -> StageOutcome:
                         f" ({res.reason})"
                     )
                     return StageOutcome("limit_point", msg, q, lam)
-        run.emit(system.report(q, lam, its_since_report, incs_since_report))
+        rep = system.report(q, lam, its_since_report, incs_since_report)
+        rep.tangent = tangent  # (no factorization since: still the linear solver's)
+        run.emit(rep)
         its_since_report = incs_since_report = 0
     return StageOutcome("completed", "", q, lam)
