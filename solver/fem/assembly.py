@@ -563,14 +563,35 @@ class SparsePattern:
         self.upper_indptr = np.searchsorted(row_of[self.upper], np.arange(n_red + 1)).astype(
             np.int32
         )
+        self._upper_entries = None  # (positions per block, inverse): made at the first use
 
     def matrix(self, Ke: list[np.ndarray], upper: bool = False) -> sp.csr_matrix:
         """The assembled (n, n) CSR matrix of the blocks' element matrices Ke (one
         (ne, m, m) array per cell block), or only its upper triangle (``upper``)."""
+        if upper:  # only the element entries that land in the upper triangle: half the work
+            pos, inv = self._upper()
+            entries = np.concatenate([K.reshape(-1)[p] for K, p in zip(Ke, pos, strict=True)])
+            data = np.bincount(inv, entries, minlength=len(self.upper_indices))
+            return sp.csr_matrix(
+                (data, self.upper_indices, self.upper_indptr), shape=(self.n, self.n)
+            )
         entries = np.concatenate([K.reshape(-1)[v] for K, v in zip(Ke, self.valid, strict=True)])
         data = np.bincount(self.inverse, entries, minlength=self.nnz)
-        if upper:
-            return sp.csr_matrix(
-                (data[self.upper], self.upper_indices, self.upper_indptr), shape=(self.n, self.n)
-            )
         return sp.csr_matrix((data, self.indices, self.indptr), shape=(self.n, self.n))
+
+    def _upper(self):
+        """Per block, the flat positions of the element entries whose global entry is in the
+        upper triangle (in the order ``matrix`` sums them, so the sums are the same bits), and
+        each one's index among the upper entries."""
+        if self._upper_entries is None:
+            rank = np.cumsum(self.upper) - 1  # a global entry's index among the upper ones
+            pos, inv, start = [], [], 0
+            for v in self.valid:
+                where = np.flatnonzero(v)
+                glob = self.inverse[start : start + len(where)]
+                keep = self.upper[glob]
+                pos.append(where[keep])
+                inv.append(rank[glob[keep]])
+                start += len(where)
+            self._upper_entries = (pos, np.concatenate(inv))
+        return self._upper_entries
