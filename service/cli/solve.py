@@ -160,6 +160,10 @@ def _check_mesh(case, result: dict, quiet: bool) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
+    # one case's solve has no use for pydantic's plugins (observability hooks), and looking
+    # for them reads every installed distribution's entry points (~65 ms CPU here) when the
+    # case models are built; $PYDANTIC_DISABLE_PLUGINS set by the caller wins
+    os.environ.setdefault("PYDANTIC_DISABLE_PLUGINS", "__all__")
     from frde.service.paths import writable_file
     from frde.solver.case import load_case
     from frde.solver.problems.registry import problem_of
