@@ -89,18 +89,27 @@ def test_residual_is_the_derivative_of_the_stored_energy():
         assert dPi == pytest.approx(r[j], rel=1e-6)
 
 
-def _film(model: str, voltage: float, prestretch: float = 1.0, increments: int = 6) -> dict:
+def _film(
+    model: str, voltage: float, prestretch: float = 1.0, increments: int = 6, solver=None
+) -> dict:
     return solve_case({
         "problem": "film", "electric": {"model": model},
         "prestretch": {"biaxial": prestretch},
         "loading": {"voltage_V": voltage, "increments": increments},
+        **({"solver": solver} if solver else {}),
     })  # fmt: skip
 
 
 @pytest.mark.parametrize("prestretch", [1.0, 2.0])
 def test_free_film_potential_model_equals_the_nominal_field_model(prestretch):
     V = 12000.0 if prestretch == 1.0 else 5000.0  # free: near pull-in (12.7 kV)
-    a, b = _film("nominal_field", V, prestretch), _film("potential", V, prestretch)
+    # 1e-9 is below what the default tolerances promise (the potential model's stretch at
+    # 5 kV, prestretch 2, is 1.6e-9 from its converged value): both solved to 1e-11
+    tight = {"rtol": 1e-11, "utol": 1e-10}
+    a, b = (
+        _film("nominal_field", V, prestretch, solver=tight),
+        _film("potential", V, prestretch, solver=tight),
+    )
     assert a["status"] == b["status"] == "completed"
     for sa, sb in zip(a["steps"], b["steps"], strict=True):
         for key in ("stretch_in_plane", "stretch_thickness"):
