@@ -19,12 +19,13 @@ from pathlib import Path
 
 import numpy as np
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 Factor = Callable[[sp.csr_matrix], Callable[[np.ndarray], np.ndarray]]
 
 
 def _scipy_factor() -> Factor:
+    import scipy.sparse.linalg as spla  # (with scipy.linalg: ~0.1 s, only where used)
+
     def factor(A: sp.csr_matrix):
         lu = spla.splu(A.tocsc(), permc_spec="COLAMD")  # measured faster than MMD_AT_PLUS_A here
         return lu.solve
@@ -239,6 +240,7 @@ class _AmgCG:
 
     def __call__(self, A: sp.csr_matrix):
         import pyamg
+        import scipy.sparse.linalg as spla
 
         A = sp.csr_matrix(A)
         n = A.shape[0]

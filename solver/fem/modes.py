@@ -25,7 +25,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 from frde.solver.fem.linear import make_linear_solver
 
 EXTRA_MODES = 2
@@ -107,6 +106,8 @@ class ModeSolver:
 
     def solve(self, report) -> Modes:
         """The modes of a converged ``Report`` (it carries its ``StageSystem``)."""
+        import scipy.sparse.linalg as spla  # (with scipy.linalg: ~0.1 s, only with modes)
+
         t0 = time.perf_counter()
         system = report.system
         M = self.reduced_mass(system)
@@ -218,6 +219,8 @@ def symmetric_lu(A):
     """SuperLU of a symmetric matrix with diagonal pivots on a symmetric ordering (an LDL^T
     in effect): (solve, the number of negative pivots = of negative eigenvalues), the count
     None if SuperLU pivoted off the diagonal after all."""
+    import scipy.sparse.linalg as spla
+
     lu = spla.splu(
         sp.csc_matrix(A),
         permc_spec="MMD_AT_PLUS_A",

@@ -4,6 +4,7 @@ handles find MKL without searching the file system."""
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import os
 import subprocess
@@ -17,8 +18,12 @@ ROOT = Path(__file__).resolve().parents[2]
 HEAVY = (
     "fastapi", "starlette", "uvicorn", "pydantic_settings", "jinja2", "matplotlib", "gmsh",
     "optuna", "meshio", "h5py", "pandas", "dask", "distributed", "pyamg", "scipy.optimize",
+    "scipy.linalg",
 )  # fmt: skip
-"""Modules that ``frde solve CASE --json OUT`` of a built-in case must not import."""
+"""Modules that ``frde solve CASE --json OUT`` of a built-in case must not import (SuperLU,
+where PARDISO is missing, needs scipy.sparse.linalg and with it scipy.linalg)."""
+if importlib.util.find_spec("pypardiso") is None:
+    HEAVY = tuple(m for m in HEAVY if m != "scipy.linalg")
 
 _SOLVE = """
 import json, sys
