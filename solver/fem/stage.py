@@ -56,6 +56,7 @@ class NewtonOptions:
     easy_iterations: int = 5
     line_search_steps: int = 4
     predictor_points: int = 4  # converged states the load-driven predictor extrapolates (cubic)
+    path_slopes: bool = True  # adaptive: Hermite predictor on the path's slopes (displacements)
     max_chord_steps: int = 3  # steps with an older factorization before a fresh tangent
     chord_contraction: float = 0.5  # a chord step must cut ||r|| by this factor to be kept
     linear_solver: str | None = None  # the direct solver: "scipy" | "pardiso" | None (auto)
@@ -81,6 +82,10 @@ class Report:
     history: Any = None  # viscoelastic: the committed history (Assembler.history_snapshot)
     system: object | None = None  # the StageSystem it converged in (its constraints: modes)
     velocity: np.ndarray | None = None  # (n_nodes, 3) mm/s, dynamics only
+    tangent: Any = None
+    """(solve, negative): the factorized reduced tangent at this state and its number of
+    negative eigenvalues (None: unknown), or None. Valid only while the solve's linear solver
+    holds that factorization: in the report callback (the modes' shift-invert reuses it)."""
 
 
 @dataclass
@@ -108,6 +113,8 @@ class NewtonResult:
     reason: str  # why not converged ("" when converged)
     residual_norms: list[float] = field(default_factory=list)  # ||R|| per iterate, N
     reference: float = 0.0  # the force scale the residual is measured against, N
+    factor: Callable[[np.ndarray], np.ndarray] | None = None
+    """The factorized tangent at ``q`` (a solve(b) function; None: not computed there)."""
 
 
 @dataclass
