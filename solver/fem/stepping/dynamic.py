@@ -51,7 +51,6 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.sparse.linalg as spla
 from frde.solver.fem.assembly import NonPositiveJacobian
 from frde.solver.fem.stage import Cancelled, Report, StageOutcome
 from frde.solver.fem.stepping.run import SolveRun
@@ -190,6 +189,8 @@ class _Integrator:
                 return q, True
             _, _, Ke = self.ctx.assemble(uf, scale, forces=False)
             K = self.system.pattern.matrix(Ke).tocsr()[ml][:, ml].tocsc()
+            import scipy.sparse.linalg as spla  # (~0.1 s: only where a transient runs)
+
             dphi = spla.spsolve(K, -R[ml])
             if not np.all(np.isfinite(dphi)):
                 return q, False
@@ -353,6 +354,7 @@ class _Integrator:
         dyn, info = self.dyn, self.dyn.info
         if dyn.time_step_s is not None:
             return dyn.time_step_s, ""
+        import scipy.sparse.linalg as spla
         from frde.solver.fem.modes import ModeSolver
 
         periods = []
@@ -400,6 +402,8 @@ class _Integrator:
         a = np.zeros_like(q)
         mv = self.massive
         if mv.any():
+            import scipy.sparse.linalg as spla
+
             a[mv] = spla.spsolve(self.M[mv][:, mv].tocsc(), -R0[mv])
         reports = [r for r in tl.report_times_s]
         stops = sorted({*(s for s in tl.times_s[1:]), *(r for r in reports if r > 0), T})
