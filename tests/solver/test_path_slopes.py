@@ -72,7 +72,7 @@ def test_path_slope_is_the_derivative_of_the_converged_path():
 
 
 def test_slope_predictor_changes_the_work_not_the_answer():
-    """The bilayer with and without the slope predictor: the same tip (both within 1e-7 of a
+    """The bilayer with and without the slope predictor: the same tip (both within 1e-6 of a
     solve to 1e-12) and fewer tangents with the slopes."""
     out = {}
     for name, slopes, solver in [
@@ -87,6 +87,7 @@ def test_slope_predictor_changes_the_work_not_the_answer():
         tips = np.array([s.step_values(r)["tip_uz_mm"] for r in res.reports])
         out[name] = (tips, res.counts["tangent_assemblies"])
     tight = out["tight"][0]
-    for name in ("slopes", "values"):
-        assert np.abs(out[name][0] - tight).max() <= 1e-7 * np.abs(tight).max(), name
+    for name in ("slopes", "values"):  # within the Newton's own tolerance (utol 1e-6 of
+        # max |u|): where inside it lands depends on round-off (3.8e-7 seen with PARDISO)
+        assert np.abs(out[name][0] - tight).max() <= 1e-6 * np.abs(tight).max(), name
     assert out["slopes"][1] < out["values"][1]
