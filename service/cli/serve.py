@@ -230,6 +230,18 @@ def serve_settings(args: argparse.Namespace, token: str | None) -> Settings:
 
 def serve(args: argparse.Namespace) -> int:
     import uvicorn
+
+    class SignalledServer(uvicorn.Server):
+        """uvicorn's server, remembering the signals that stopped it (``signals``)."""
+
+        def __init__(self, config) -> None:
+            super().__init__(config)
+            self.signals: list[int] = []
+
+        def handle_exit(self, sig, frame) -> None:
+            self.signals.append(sig)
+            super().handle_exit(sig, frame)
+
     from frde.service import logs
     from frde.service.api import create_app
     from frde.service.store import Store
@@ -276,7 +288,13 @@ def serve(args: argparse.Namespace) -> int:
                 access_log=False,
                 timeout_graceful_shutdown=SHUTDOWN_GRACE_S,  # open streams do not hold it up
             )
-            uvicorn.Server(config).run()
+            server = SignalledServer(config)
+            server.run()
+            if signal.SIGINT in server.signals:
+                # uvicorn re-raises the signal it caught, but asyncio's own SIGINT handler
+                # may take it as a cancel of a task that has already finished (an exit code
+                # 0 now and then): Ctrl-C ends `frde serve` as an interrupt, every time
+                raise KeyboardInterrupt
         finally:
             with signals_ignored():
                 pool.stop(WORKER_STOP_S)
