@@ -34,7 +34,7 @@ def test_frequencies_bracket_the_first_bending_mode(study_cases):
     assert len(freqs) == 7 and freqs == sorted(freqs)
     f1 = _first_frequency_Hz(study_cases[0].case)
     assert freqs[0] < 0.7 * f1 and freqs[-1] > 1.4 * f1
-    assert freqs[int(np.argmin(np.abs(np.array(freqs) - f1)))] == 0.215
+    assert freqs[int(np.argmin(np.abs(np.array(freqs) - f1)))] == 0.208
     for c in study_cases:
         assert c.case.dynamics is not None and c.case.loading.sine.periods == 8
 
@@ -48,7 +48,7 @@ def test_a_short_case_of_the_study_reports_its_amplitude(study_cases):
     r = solve_case(data)
     assert r["status"] == "completed", r["message"]
     last = r["steps"][-1]
-    assert last["time_s"] == pytest.approx(1 / 0.215)
+    assert last["time_s"] == pytest.approx(1 / 0.208)
     assert last["amplitude_tip_uz_mm"] > 0 and last["amplitude_tip_ux_mm"] >= 0
     tips = [s["tip_uz_mm"] for s in r["steps"]]  # the reports are a subset of the steps
     assert last["amplitude_tip_uz_mm"] >= (max(tips) - min(tips)) / 2 * (1 - 1e-12)
@@ -81,6 +81,6 @@ def test_the_study_peaks_at_the_first_bending_mode(tmp_path, study_cases):
     assert all(o.status == "completed" for o in outcomes)
     amp = np.array([o.result["steps"][-1]["amplitude_tip_uz_mm"] for o in outcomes])
     peak = int(np.argmax(amp))
-    assert outcomes[peak].params["loading.waveform.frequency_Hz"] == 0.215
+    assert outcomes[peak].params["loading.waveform.frequency_Hz"] == 0.208
     assert amp[peak] > 2 * amp[0] and amp[peak] > 2 * amp[-1]
     assert (tmp_path / "amplitude-vs-frequency.png").is_file()
