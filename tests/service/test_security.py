@@ -170,11 +170,14 @@ def test_sleep_and_endless_loops_are_refused_at_once(client):
         assert r.status_code == 422 and time.monotonic() - t0 < 5, r.text
 
 
-def test_healthz_answers_within_a_second_during_hostile_uploads(make_client):
+def test_healthz_answers_during_hostile_uploads(make_client):
     """Two uploads that mesh for ever hold the meshing slots until the wall-clock limit kills
     them; 38 more concurrent uploads wait for nobody (429 with Retry-After, or refused by the
-    allowlist) and /healthz answers within 1 s throughout."""
-    c = make_client(limits=Limits(geo_wall_s=3, geo_cpu_s=3, max_geo_meshing=2))
+    allowlist) and /healthz answers throughout, within half the meshing limit (a server that
+    waited for a meshing would answer only after it was killed). Not tighter: the two
+    meshing children take both cores of a 2-core machine and the 40 upload threads share the
+    test's process with the server (1.19 s seen once in a CI run)."""
+    c = make_client(limits=Limits(geo_wall_s=6, geo_cpu_s=6, max_geo_meshing=2))
     heavy = BOX.replace("Mesh.MeshSizeMax = 0.5;", "Mesh.MeshSizeMax = 0.004;")
     stop, worst = threading.Event(), []
 
@@ -200,11 +203,11 @@ def test_healthz_answers_within_a_second_during_hostile_uploads(make_client):
         prober.join()
     assert time.monotonic() - t0 < 30
     for r in first:  # stopped at the limit, as that mesh's error
-        assert r.status_code == 422 and ("longer than 3 s" in r.text or "CPU" in r.text), r.text
+        assert r.status_code == 422 and ("longer than 6 s" in r.text or "CPU" in r.text), r.text
     codes = [r.status_code for r in answers]
     assert set(codes) <= {422, 429} and codes.count(429) >= 19, codes
     assert all(r.headers.get("retry-after") for r in answers if r.status_code == 429)
-    assert worst and max(worst) < 1.0, max(worst)
+    assert worst and max(worst) < 3.0, max(worst)
 
 
 # -- 4. no state survives from one upload to the next ---------------------------------------
