@@ -231,16 +231,23 @@ class MeshSpec(_Spec):
         return 2 if rule == "reduced" else 3
 
 
+DEFAULT_SINE_PERIODS = 10.0
+"""A sine drive's duration in periods when it gives neither ``periods`` nor ``hold_s``."""
+
+
 class SineWaveform(_Spec):
     """A harmonic load factor lam(t) = offset + amplitude sin(2 pi frequency_Hz t), for
-    ``periods`` periods (or ``loading.hold_s`` seconds)."""
+    ``periods`` periods (or ``loading.hold_s`` seconds; neither: DEFAULT_SINE_PERIODS)."""
 
     kind: Literal["sine"]
     offset: float = Field(0.0, ge=-1e3, le=1e3, description="the mean load factor")
     amplitude: float = Field(..., ge=0.0, le=1e3, description="the load factor's amplitude")
     frequency_Hz: float = Field(..., gt=0.0, le=1e9)
     periods: float | None = Field(
-        None, gt=0.0, le=1e6, description="the duration in periods (else loading.hold_s)"
+        None,
+        gt=0.0,
+        le=1e6,
+        description="the duration in periods (else loading.hold_s; neither: 10 periods)",
     )
 
     @property
@@ -271,11 +278,6 @@ class TimeFields(_Spec):
                 raise ValueError(
                     "a sine loading.waveform lasts loading.waveform.periods or loading.hold_s: "
                     "give one, not both"
-                )
-            if self.waveform.periods is None and not self.hold_s:
-                raise ValueError(
-                    "a sine loading.waveform needs a duration: loading.waveform.periods (> 0) "
-                    "or loading.hold_s (> 0)"
                 )
         elif self.waveform is not None:
             if not 2 <= len(self.waveform) <= 10000:
@@ -309,7 +311,10 @@ class TimeFields(_Spec):
     @property
     def duration_s(self) -> float:
         if self.sine is not None:
-            return (self.sine.periods or 0.0) * self.sine.period_s + self.hold_s
+            periods = self.sine.periods
+            if periods is None and not self.hold_s:
+                periods = DEFAULT_SINE_PERIODS
+            return (periods or 0.0) * self.sine.period_s + self.hold_s
         end = self.waveform[-1][0] if self.waveform is not None else (self.ramp_s or 0.0)
         return end + self.hold_s
 

@@ -260,7 +260,6 @@ HELD = {"ramp_s": 0.0, "hold_s": 1.0}
         ),
         ({"loading": HELD, "dynamics": {"rho_inf": 1.5}}, "dynamics.rho_inf", ""),
         ({"loading": HELD, "dynamics": {"scheme": "hht"}}, "dynamics.scheme", ""),
-        ({"loading": {"waveform": SINE}}, "loading", "needs a duration"),
         ({"loading": {"waveform": {**SINE, "periods": 2}, "hold_s": 1.0}}, "loading", "not both"),
     ],
 )
@@ -269,6 +268,14 @@ def test_bad_dynamics_input_is_one_line_naming_the_field(patch, field, words):
         resolve_case({"problem": "bilayer", **patch})
     msg = str(err.value)
     assert msg.startswith(field) and words in msg and "\n" not in msg
+
+
+def test_a_sine_without_a_duration_lasts_ten_periods():
+    """The contract's form {kind, offset, amplitude, frequency_Hz} (no periods, no hold_s)."""
+    case = resolve_case({"problem": "bilayer", "loading": {"waveform": {**SINE, "offset": 0.5}}})
+    assert case.loading.duration_s == pytest.approx(10 / 20)
+    held = resolve_case({"problem": "bilayer", "loading": {"waveform": SINE, "hold_s": 0.3}})
+    assert held.loading.duration_s == pytest.approx(0.3)
 
 
 def test_dynamics_needs_a_density(monkeypatch):
