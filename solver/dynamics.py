@@ -41,17 +41,8 @@ class CaseDynamics:
         setup.stages = [self._attach(s) for s in setup.stages]
 
     def _settings(self, name: str) -> DynamicSettings:
-        s = self.spec
-        self.settings[name] = DynamicSettings(
-            self.masses,
-            scheme=s.scheme,
-            rho_inf=s.rho_inf,
-            alpha_per_s=s.alpha_per_s,
-            beta_s=s.beta_s,
-            time_step_s=s.time_step_s,
-            steps_per_period=s.steps_per_period,
-            velocities=s.velocities,
-        )
+        # [dynamics]'s fields are DynamicSettings' own (same names and meaning)
+        self.settings[name] = DynamicSettings(self.masses, **self.spec.model_dump())
         return self.settings[name]
 
     def _attach(self, stage):
