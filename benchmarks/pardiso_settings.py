@@ -52,14 +52,19 @@ def main() -> None:
         "Cholesky, frde's settings (solver.fem.linear)": frde._new_solver(),
     }
     zero = np.zeros((U.shape[0], 1))
+    ia, ja = U.indptr.astype(np.int32) + 1, U.indices.astype(np.int32) + 1
     for name, s in handles.items():
         times = {}
         for phase in (11, 22, 33):
             best = np.inf
             for _ in range(1 if phase == 11 else 3):
-                s.set_phase(phase)
+                rhs = b if phase == 33 else zero
                 t0 = time.perf_counter()
-                x = s._call_pardiso(U, b if phase == 33 else zero)
+                if isinstance(s, pypardiso.PyPardisoSolver):
+                    s.set_phase(phase)
+                    x = s._call_pardiso(U, rhs)
+                else:  # frde's own ctypes handle (solver.fem.linear._PardisoHandle)
+                    x = s.call(phase, U.shape[0], U.data, ia, ja, rhs)
                 best = min(best, time.perf_counter() - t0)
             times[phase] = best
         res = np.linalg.norm(A @ x - b) / np.linalg.norm(b)

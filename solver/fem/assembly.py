@@ -29,8 +29,8 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 import numpy as np
-import scipy.sparse as sp
 from frde.solver.fem.elements import element_for
+from frde.solver.fem.linear import Csr
 from frde.solver.fem.mesh import Mesh
 from frde.solver.fiber_layout import mean_angle
 from frde.solver.material import FiberDE
@@ -565,19 +565,25 @@ class SparsePattern:
         )
         self._upper_entries = None  # (positions per block, inverse): made at the first use
 
-    def matrix(self, Ke: list[np.ndarray], upper: bool = False) -> sp.csr_matrix:
-        """The assembled (n, n) CSR matrix of the blocks' element matrices Ke (one
-        (ne, m, m) array per cell block), or only its upper triangle (``upper``)."""
+    def csr(self, Ke: list[np.ndarray], upper: bool = False) -> Csr:
+        """The assembled (n, n) matrix of the blocks' element matrices Ke (one (ne, m, m)
+        array per cell block) as CSR arrays (sorted columns; the index arrays are this
+        pattern's own, shared by every matrix of it), or only its upper triangle (``upper``)."""
         if upper:  # only the element entries that land in the upper triangle: half the work
             pos, inv = self._upper()
             entries = np.concatenate([K.reshape(-1)[p] for K, p in zip(Ke, pos, strict=True)])
             data = np.bincount(inv, entries, minlength=len(self.upper_indices))
-            return sp.csr_matrix(
-                (data, self.upper_indices, self.upper_indptr), shape=(self.n, self.n)
-            )
+            return Csr(data, self.upper_indices, self.upper_indptr, (self.n, self.n))
         entries = np.concatenate([K.reshape(-1)[v] for K, v in zip(Ke, self.valid, strict=True)])
         data = np.bincount(self.inverse, entries, minlength=self.nnz)
-        return sp.csr_matrix((data, self.indices, self.indptr), shape=(self.n, self.n))
+        return Csr(data, self.indices, self.indptr, (self.n, self.n))
+
+    def matrix(self, Ke: list[np.ndarray], upper: bool = False):
+        """``csr(Ke, upper)`` as a SciPy CSR matrix (scipy.sparse.csr_matrix)."""
+        import scipy.sparse as sp  # (~0.1 s of start-up: not on the solve path with PARDISO)
+
+        data, indices, indptr, shape = self.csr(Ke, upper)
+        return sp.csr_matrix((data, indices, indptr), shape=shape)
 
     def _upper(self):
         """Per block, the flat positions of the element entries whose global entry is in the

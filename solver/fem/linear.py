@@ -1,33 +1,59 @@
-"""Sparse solvers of the tangent: direct (SciPy's SuperLU by default, pypardiso (MKL) when
-installed) and iterative (preconditioned conjugate gradients with PyAMG's smoothed aggregation,
-for cases too large to factorize).
+"""Sparse solvers of the tangent: direct (SciPy's SuperLU by default, MKL PARDISO when
+pypardiso and MKL are installed) and iterative (preconditioned conjugate gradients with PyAMG's
+smoothed aggregation, for cases too large to factorize).
 
 A solver is a factory ``factor(A) -> solve(b)`` so that one factorization (or one multigrid
 hierarchy) can serve several right-hand sides (the chord correction in ``newton``). A factory
 whose ``takes_upper_triangle`` is True (PARDISO) is given only the upper triangle of the
 symmetric matrix; one with ``near_null_space`` (the iterative one) is told the rigid-body
-modes of each stage's reduced unknowns before its first matrix.
+modes of each stage's reduced unknowns before its first matrix. ``A`` is a SciPy CSR matrix or
+a ``Csr`` (its arrays alone): PARDISO is called through ``ctypes`` on those arrays, so that a
+solve with it imports neither SciPy's sparse module nor pypardiso (0.1-0.2 s of start-up).
 """
 
 from __future__ import annotations
 
 import ctypes
 import functools
+import importlib.util
 import os
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any, NamedTuple
 
 import numpy as np
-import scipy.sparse as sp
 
-Factor = Callable[[sp.csr_matrix], Callable[[np.ndarray], np.ndarray]]
+
+class Csr(NamedTuple):
+    """A sparse matrix in compressed-row form, as its arrays: ``data`` (nnz,) float64,
+    ``indices`` (nnz,) int32 column of each entry (sorted within a row), ``indptr`` (n + 1,)
+    int32 start of each row, ``shape`` (n, n). The attributes of a SciPy CSR matrix of the
+    same name mean the same."""
+
+    data: np.ndarray
+    indices: np.ndarray
+    indptr: np.ndarray
+    shape: tuple[int, int]
+
+
+Factor = Callable[[Any], Callable[[np.ndarray], np.ndarray]]
+"""factor(A) -> solve(b); A a ``Csr`` or a SciPy sparse matrix."""
+
+
+def to_scipy(A):
+    """A SciPy CSR matrix of ``A`` (a ``Csr``, or a SciPy sparse matrix: returned as it is)."""
+    if isinstance(A, Csr):
+        import scipy.sparse as sp
+
+        return sp.csr_matrix((A.data, A.indices, A.indptr), shape=A.shape)
+    return A
 
 
 def _scipy_factor() -> Factor:
     import scipy.sparse.linalg as spla  # (with scipy.linalg: ~0.1 s, only where used)
 
-    def factor(A: sp.csr_matrix):
-        lu = spla.splu(A.tocsc(), permc_spec="COLAMD")  # measured faster than MMD_AT_PLUS_A here
+    def factor(A):
+        lu = spla.splu(to_scipy(A).tocsc(), permc_spec="COLAMD")  # faster than MMD_AT_PLUS_A
         return lu.solve
 
     return factor
@@ -59,17 +85,40 @@ def _mkl_rt_path() -> str | None:
     return None
 
 
-@functools.cache
-def _pypardiso():
-    """pypardiso, imported once per process, told where MKL is ($PYPARDISO_MKL_RT, which
-    pypardiso reads at each handle it makes) unless the environment says so already."""
-    if not os.environ.get("PYPARDISO_MKL_RT"):
-        path = _mkl_rt_path()
-        if path is not None:
-            os.environ["PYPARDISO_MKL_RT"] = path
-    import pypardiso
+class PardisoError(RuntimeError):
+    """MKL PARDISO returned an error (``code``: its error number, e.g. -4 for a zero pivot,
+    a matrix that is not positive definite under Cholesky)."""
 
-    return pypardiso
+    def __init__(self, code: int):
+        self.code = int(code)
+        super().__init__(f"PARDISO failed with error {self.code}")
+
+
+@functools.cache
+def _libmkl() -> ctypes.CDLL:
+    """MKL's runtime library with ``pardiso``'s signature set, loaded once per process:
+    $PYPARDISO_MKL_RT, else the ``mkl`` wheel's file list, else pypardiso's own search.
+    ImportError where pypardiso (frde's marker that PARDISO is wanted) is not installed,
+    OSError where MKL does not load."""
+    if importlib.util.find_spec("pypardiso") is None:
+        raise ImportError("pypardiso is not installed")
+    path = os.environ.get("PYPARDISO_MKL_RT") or _mkl_rt_path()
+    if path is not None:
+        lib = ctypes.CDLL(path)
+    else:  # MKL not from its wheel: pypardiso's search (find_library, a glob of the prefix)
+        import pypardiso
+
+        lib = pypardiso.PyPardisoSolver().libmkl
+    p_i32, p_any = ctypes.POINTER(ctypes.c_int32), ctypes.c_void_p
+    lib.pardiso.argtypes = [
+        ctypes.POINTER(ctypes.c_int64),  # pt: the handle's 64 internal pointers
+        p_i32, p_i32, p_i32, p_i32, p_i32,  # maxfct, mnum, mtype, phase, n
+        p_any, p_i32, p_i32, p_i32,  # a, ia, ja, perm
+        p_i32, p_i32, p_i32,  # nrhs, iparm, msglvl
+        p_any, p_any, p_i32,  # b, x, error
+    ]  # fmt: skip
+    lib.pardiso.restype = None
+    return lib
 
 
 def _mkl_threads_local(libmkl, n: int) -> int:
@@ -80,9 +129,45 @@ def _mkl_threads_local(libmkl, n: int) -> int:
     return int(fn(n))
 
 
+class _PardisoHandle:
+    """One MKL PARDISO handle (its ``pt`` and ``iparm``) for real matrices of type ``mtype``
+    in CSR (one-based arrays, as pypardiso passed them: its settings and its numbers)."""
+
+    def __init__(self, mtype: int):
+        self.lib = _libmkl()
+        self.mtype = mtype
+        self.pt = np.zeros(64, dtype=np.int64)
+        self.iparm = np.zeros(64, dtype=np.int32)
+        self.perm = np.zeros(0, dtype=np.int32)
+
+    def call(self, phase: int, n: int, a: np.ndarray, ia: np.ndarray, ja: np.ndarray, b):
+        """PARDISO's ``phase`` on the (n, n) matrix of one-based int32 ``ia``, ``ja`` and
+        float64 ``a``, right-hand sides ``b`` (n, nrhs) Fortran order; returns x like b."""
+        x = np.zeros_like(b)
+        err = ctypes.c_int32(0)
+        i32, p_i32 = ctypes.c_int32, ctypes.POINTER(ctypes.c_int32)
+        self.lib.pardiso(
+            self.pt.ctypes.data_as(ctypes.POINTER(ctypes.c_int64)),
+            ctypes.byref(i32(1)), ctypes.byref(i32(1)), ctypes.byref(i32(self.mtype)),
+            ctypes.byref(i32(phase)), ctypes.byref(i32(n)),
+            a.ctypes.data, ia.ctypes.data_as(p_i32), ja.ctypes.data_as(p_i32),
+            self.perm.ctypes.data_as(p_i32), ctypes.byref(i32(1 if b.ndim == 1 else b.shape[1])),
+            self.iparm.ctypes.data_as(p_i32), ctypes.byref(i32(0)),
+            b.ctypes.data, x.ctypes.data, ctypes.byref(err),
+        )  # fmt: skip
+        if err.value != 0:
+            raise PardisoError(err.value)
+        return x
+
+    def free(self) -> None:
+        """Release all of the handle's memory in MKL (phase -1)."""
+        one = np.ones(1, dtype=np.int32)
+        self.call(-1, 0, np.zeros(0), one, np.zeros(0, dtype=np.int32), np.zeros(0))
+
+
 class _PardisoSymmetric:
     """MKL PARDISO on the upper triangle of a real symmetric matrix; it is given only that
-    triangle (``takes_upper_triangle``).
+    triangle (``takes_upper_triangle``), a ``Csr`` or a SciPy CSR matrix.
 
     A stable equilibrium has a positive-definite tangent, so the first choice is a Cholesky
     factorization (mtype 2, about a third cheaper than the pivoting LDL^T); the first matrix
@@ -96,72 +181,93 @@ class _PardisoSymmetric:
     takes_upper_triangle = True
 
     def __init__(self, indefinite: bool = False):
-        pypardiso = _pypardiso()
-        from pypardiso.pardiso_wrapper import PyPardisoError
-
-        self._pypardiso = pypardiso
-        self._error = PyPardisoError
+        self._error = PardisoError
         self.mtype = -2 if indefinite else 2
         self.solver = self._new_solver()
-        self.pattern: tuple[np.ndarray, np.ndarray] | None = None
+        self.pattern: tuple[np.ndarray, np.ndarray] | None = None  # (indptr, indices) analysed
+        self._one_based: tuple[np.ndarray, np.ndarray] | None = None  # their ia, ja
         self.threads: int | None = None  # MKL threads of this handle, fixed at its first analysis
 
-    def _new_solver(self):
+    def _new_solver(self) -> _PardisoHandle:
         """A PARDISO handle for ``self.mtype`` with explicit settings: METIS ordering, no
         iterative refinement unless pivots were perturbed (MKL's default of two refinement
         steps per solve cost 2.4x the back-substitution at 43k DOFs and barely changed the
         residual; Newton recomputes the residual itself), Bunch-Kaufman pivoting and 1e-8
         pivot perturbation for the indefinite type."""
-        s = self._pypardiso.PyPardisoSolver(mtype=self.mtype)
+        s = _PardisoHandle(self.mtype)
         s.iparm[0] = 1  # these settings, not all defaults
         s.iparm[1] = 2  # METIS nested dissection
         s.iparm[7] = 0  # refinement only after perturbed pivots (then 2 steps)
         s.iparm[9] = 8  # pivot perturbation 1e-8 (symmetric indefinite)
+        s.iparm[11] = 0  # A itself, not its transpose (CSR in)
         s.iparm[20] = 1  # Bunch-Kaufman 1x1 and 2x2 pivots (symmetric indefinite)
         return s
 
-    def _call(self, phase: int, U: sp.csr_matrix, b: np.ndarray) -> np.ndarray:
+    def _call(self, phase: int, U, b: np.ndarray) -> np.ndarray:
         """One PARDISO phase with this handle's MKL thread count (PARDISO must see the same
         count in every phase of a factorization: a change between them crashes it)."""
         s = self.solver
-        s.set_phase(phase)
+        n = U.shape[0]
         if self.threads is None:
-            self.threads = 1 if U.shape[0] < SINGLE_THREAD_BELOW_UNKNOWNS else 0
+            self.threads = 1 if n < SINGLE_THREAD_BELOW_UNKNOWNS else 0
+        ia, ja = self._one_based
         if not self.threads:
-            return s._call_pardiso(U, b)
-        previous = _mkl_threads_local(s.libmkl, self.threads)
+            return s.call(phase, n, U.data, ia, ja, b)
+        previous = _mkl_threads_local(s.lib, self.threads)
         try:
-            return s._call_pardiso(U, b)
+            return s.call(phase, n, U.data, ia, ja, b)
         finally:
-            _mkl_threads_local(s.libmkl, previous)
+            _mkl_threads_local(s.lib, previous)
 
-    def _factorize(self, U: sp.csr_matrix) -> None:
-        s = self.solver
-        s._check_A(U)
-        same = self.pattern is not None and (
-            np.array_equal(self.pattern[0], U.indptr) and np.array_equal(self.pattern[1], U.indices)
+    @staticmethod
+    def _checked(U):
+        """U's (indptr, indices, data) for PARDISO: square, float64, sorted columns (a SciPy
+        matrix is sorted in place), no empty row (PARDISO would crash on it: the matrix is
+        singular)."""
+        if U.shape[0] != U.shape[1]:
+            raise ValueError(f"the matrix must be square, not of shape {U.shape}")
+        if hasattr(U, "has_sorted_indices") and not U.has_sorted_indices:
+            U.sort_indices()
+        if not np.diff(U.indptr).all():
+            raise ValueError("the matrix is singular: it has an empty row")
+        if U.data.dtype != np.float64:
+            raise TypeError(f"PARDISO takes float64 matrices, not {U.data.dtype}")
+        return U
+
+    def _factorize(self, U) -> None:
+        p = self.pattern
+        same = p is not None and (
+            (p[0] is U.indptr and p[1] is U.indices)
+            or (np.array_equal(p[0], U.indptr) and np.array_equal(p[1], U.indices))
         )
         dummy = np.zeros((U.shape[0], 1))
         if not same:
+            self.pattern = (U.indptr, U.indices)  # (a Csr's arrays are the pattern's own)
+            if not isinstance(U, Csr):  # a SciPy matrix's may change with it
+                self.pattern = (U.indptr.copy(), U.indices.copy())
+            self._one_based = (
+                U.indptr.astype(np.int32) + np.int32(1),
+                U.indices.astype(np.int32) + np.int32(1),
+            )
             self._call(11, U, dummy)
-            self.pattern = (U.indptr.copy(), U.indices.copy())
         self._call(22, U, dummy)
 
-    def __call__(self, U: sp.csr_matrix):
-        U.sort_indices()
+    def __call__(self, U):
+        U = self._checked(U)
         try:
             self._factorize(U)
-        except self._error as exc:
-            if self.mtype != 2 or "-4" not in str(exc):
+        except PardisoError as exc:
+            if self.mtype != 2 or exc.code != -4:
                 raise
-            self.solver.free_memory(everything=True)
+            self.solver.free()
             self.mtype = -2  # not positive definite: pivoting LDL^T from now on
             self.solver = self._new_solver()
-            self.pattern = self.threads = None
+            self.pattern = self._one_based = self.threads = None
             self._factorize(U)
 
         def solve(b: np.ndarray) -> np.ndarray:
-            return self._call(33, U, np.asfortranarray(b.reshape(-1, 1)))[:, 0]
+            x = self._call(33, U, np.asfortranarray(b.reshape(-1, 1), dtype=np.float64))
+            return x[:, 0]
 
         return solve
 
@@ -238,11 +344,12 @@ class _AmgCG:
         """The near-null space (n, m) of the next matrices: the reduced rigid-body modes."""
         self.B = np.ascontiguousarray(B, dtype=float)
 
-    def __call__(self, A: sp.csr_matrix):
+    def __call__(self, A):
         import pyamg
+        import scipy.sparse as sp
         import scipy.sparse.linalg as spla
 
-        A = sp.csr_matrix(A)
+        A = sp.csr_matrix(to_scipy(A))
         n = A.shape[0]
         B = self.B if self.B is not None and len(self.B) == n else np.ones((n, 1))
         # scalar symmetric Gauss-Seidel: as many CG iterations as the 3x3 block smoother on
@@ -282,10 +389,11 @@ class _AmgCG:
 
 
 def available() -> list[str]:
-    """The direct solvers that load here: "scipy", and "pardiso" when pypardiso finds MKL."""
+    """The direct solvers that load here: "scipy", and "pardiso" when pypardiso is installed and
+    MKL loads."""
     names = ["scipy"]
     try:
-        _pypardiso()
+        _libmkl()
         names.append("pardiso")
     except (ImportError, OSError):
         pass

@@ -24,7 +24,6 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
 from frde.solver.fem.linear import make_linear_solver
 
 EXTRA_MODES = 2
@@ -219,6 +218,7 @@ def symmetric_lu(A):
     """SuperLU of a symmetric matrix with diagonal pivots on a symmetric ordering (an LDL^T
     in effect): (solve, the number of negative pivots = of negative eigenvalues), the count
     None if SuperLU pivoted off the diagonal after all."""
+    import scipy.sparse as sp
     import scipy.sparse.linalg as spla
 
     lu = spla.splu(
@@ -236,8 +236,9 @@ def symmetric_lu(A):
 def _pardiso_inertia(factor, A):
     """PARDISO (``solver.fem.linear``'s symmetric-indefinite handle) on the upper triangle:
     (solve, negative eigenvalues from iparm(23), None for another matrix type)."""
+    import scipy.sparse as sp
+
     solve = factor(sp.triu(A, format="csr"))
-    handle = getattr(factor, "solver", None)
-    if handle is None or getattr(factor, "mtype", 0) != -2:
+    if getattr(factor, "mtype", 0) != -2:
         return solve, None
-    return solve, int(handle.iparm[22])
+    return solve, factor.negative_eigenvalues()

@@ -154,7 +154,7 @@ class StageSystem:
         """The factorized reduced tangent of element matrices Ke: a solve(b) function."""
         ctx = self.ctx
         t = time.perf_counter()
-        lu = ctx.lin_factor(self.pattern.matrix(Ke, ctx.upper))
+        lu = ctx.lin_factor(self.pattern.csr(Ke, ctx.upper))
         ctx.counts["factorizations"] += 1
         ctx.timings["linear_solve_s"] += time.perf_counter() - t
         return lu
