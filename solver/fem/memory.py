@@ -22,6 +22,15 @@ _THRESHOLD_BYTES = 1 << 30
 _done: bool | None = None
 
 
+def _libc() -> ctypes.CDLL:
+    """The C library: glibc by its soname, else what ``find_library`` finds (on Linux that
+    runs ``ldconfig -p`` in a subprocess, 3-5 ms at every solve's start here)."""
+    try:
+        return ctypes.CDLL("libc.so.6")
+    except OSError:
+        return ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+
+
 def keep_freed_memory() -> bool:
     """Set the thresholds once per process; True when they are in force."""
     global _done
@@ -29,7 +38,7 @@ def keep_freed_memory() -> bool:
         _done = False
         if os.environ.get("FRDE_KEEP_FREED_MEMORY", "1") != "0":
             try:
-                libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+                libc = _libc()
                 mallopt = libc.mallopt
             except (OSError, AttributeError):  # not glibc
                 return False

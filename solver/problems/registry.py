@@ -2,16 +2,21 @@
 
 from __future__ import annotations
 
+import importlib
+from collections.abc import Iterator, Mapping
 from dataclasses import replace
 from typing import Any
 
-from frde.solver.problems import bilayer, film, mesh_case, pure_shear, tensile
 from frde.solver.problems.problem import Problem, dynamics_keys, mode_keys
 
-PROBLEMS: dict[str, Problem] = {
-    p.name: p
-    for p in (bilayer.PROBLEM, pure_shear.PROBLEM, tensile.PROBLEM, film.PROBLEM, mesh_case.PROBLEM)
+_MODULES = {
+    "bilayer": "bilayer",
+    "pure_shear": "pure_shear",
+    "tensile": "tensile",
+    "film": "film",
+    "mesh": "mesh_case",
 }
+"""Problem name -> its module in ``frde.solver.problems`` (each defines ``PROBLEM``)."""
 
 
 def _with_mode_keys(p: Problem) -> Problem:
@@ -25,7 +30,30 @@ def _with_mode_keys(p: Problem) -> Problem:
     return replace(p, step_keys=step_keys)
 
 
-PROBLEMS = {name: _with_mode_keys(p) for name, p in PROBLEMS.items()}
+class _Problems(Mapping):
+    """Problem name -> ``Problem``, each problem's module imported at its first look-up (a
+    solve of one problem loads only its own: the mesh problem's gmsh front, for one, stays
+    out of a bilayer's start-up)."""
+
+    def __init__(self) -> None:
+        self._loaded: dict[str, Problem] = {}
+
+    def __getitem__(self, name: str) -> Problem:
+        p = self._loaded.get(name)
+        if p is None:
+            module = importlib.import_module(f"frde.solver.problems.{_MODULES[name]}")
+            p = self._loaded[name] = _with_mode_keys(module.PROBLEM)
+            assert p.name == name, (p.name, name)
+        return p
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(_MODULES)
+
+    def __len__(self) -> int:
+        return len(_MODULES)
+
+
+PROBLEMS: Mapping[str, Problem] = _Problems()
 
 
 def problem_of(case: Any) -> Problem:

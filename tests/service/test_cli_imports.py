@@ -18,11 +18,13 @@ ROOT = Path(__file__).resolve().parents[2]
 HEAVY = (
     "fastapi", "starlette", "uvicorn", "pydantic_settings", "jinja2", "matplotlib", "gmsh",
     "optuna", "meshio", "h5py", "pandas", "dask", "distributed", "pyamg", "scipy.optimize",
-    "scipy.linalg", "scipy.sparse", "pypardiso",
+    "scipy.linalg", "scipy.sparse", "pypardiso", "frde.solver.problems.mesh_case",
+    "frde.solver.fem.gmsh_mesh",
 )  # fmt: skip
 """Modules that ``frde solve CASE --json OUT`` of a built-in case must not import (SuperLU,
 where PARDISO is missing, needs scipy.sparse.linalg and with it scipy.linalg and
-scipy.sparse; with PARDISO, frde calls MKL through ctypes on its own CSR arrays)."""
+scipy.sparse; with PARDISO, frde calls MKL through ctypes on its own CSR arrays), nor the
+mesh problem's modules (the registry imports a problem's module when it is asked for)."""
 if importlib.util.find_spec("pypardiso") is None:
     HEAVY = tuple(m for m in HEAVY if m not in ("scipy.linalg", "scipy.sparse", "pypardiso"))
 
