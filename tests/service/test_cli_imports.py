@@ -96,3 +96,39 @@ def test_pardiso_handles_find_mkl_without_a_file_system_search(monkeypatch):
     out = _run(_NO_GLOB)
     assert out["globs"] == 0
     assert out["residual"] < 1e-12
+
+
+def _small_case(tmp_path: Path) -> Path:
+    case = tmp_path / "small.toml"
+    case.write_text(
+        'problem = "bilayer"\n[loading]\nvoltage_V = 500.0\nincrements = 1\n'
+        "[mesh]\nelements_length = 4\nelements_width = 1\nelements_per_layer = 1\n"
+    )
+    return case
+
+
+def test_the_frde_command_solves_with_its_collector_managed(tmp_path):
+    """``python -m frde.service.cli`` (main with the process's own command line: the
+    collector off during start-up, everything frozen at the end) solves as before."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    out = tmp_path / "r.json"
+    cmd = [sys.executable, "-m", "frde.service.cli", "solve", str(_small_case(tmp_path))]
+    run = subprocess.run(
+        [*cmd, "--json", str(out), "--quiet"], capture_output=True, text=True, env=env,
+        timeout=120, cwd=ROOT,
+    )  # fmt: skip
+    assert run.returncode == 0, run.stderr[-2000:]
+    assert json.loads(out.read_text())["status"] == "completed"
+
+
+def test_main_with_an_argument_list_leaves_the_collector_alone(tmp_path):
+    """A caller's ``main([...])`` (tests, scripts) neither disables nor freezes its GC."""
+    import gc
+
+    from frde.service.cli import main
+
+    frozen = gc.get_freeze_count()
+    case = _small_case(tmp_path)
+    assert main(["solve", str(case), "--json", str(tmp_path / "r.json"), "--quiet"]) == 0
+    assert gc.isenabled()
+    assert gc.get_freeze_count() == frozen
