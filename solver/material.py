@@ -240,14 +240,16 @@ class FiberDE:
         tangent: bool = True,
         history: np.ndarray | None = None,
         dt_s: float = 0.0,
+        J: np.ndarray | None = None,
     ):
         """S (..., 3, 3) and 2 dS/dC (..., 3, 3, 3, 3) in one pass (None when tangent=False).
 
         With ``history`` (the branches' Cv_n, (..., n_branches, 3, 3)) and the time step
         ``dt_s`` (s, >= 0; 0 = an instantaneous step): (S, 2 dS/dC, Cv_{n+1}), the
         algorithmic stress of the updated branches and its consistent tangent at fixed Cv_n.
+        ``J``: ``np.linalg.det(F)`` when the caller has it (the assembly, which checks it).
         """
-        k = Kinematics.of(F, E)
+        k = Kinematics.of(F, E, J)
         if history is None:
             return self._stress_and_tangent(k, tangent)
         return self._stress_and_tangent(k, tangent, history, dt_s)

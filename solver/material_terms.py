@@ -71,7 +71,9 @@ class Kinematics:
     I2: np.ndarray
 
     @classmethod
-    def of(cls, F: np.ndarray, E: np.ndarray | None) -> Kinematics:
+    def of(cls, F: np.ndarray, E: np.ndarray | None, J: np.ndarray | None = None) -> Kinematics:
+        """The kinematics of F and E; ``J``: det F of that F when the caller has it already
+        (``np.linalg.det(F)`` of the same array: the same numbers), else computed here."""
         F = np.asarray(F, dtype=float)
         if F.shape[-2:] != (3, 3):
             raise ValueError(f"F must have shape (..., 3, 3), got {F.shape}")
@@ -84,7 +86,9 @@ class Kinematics:
         C = np.swapaxes(F, -1, -2) @ F
         I1 = np.trace(C, axis1=-2, axis2=-1)
         I2 = 0.5 * (I1**2 - (C * C).sum(axis=(-2, -1)))  # tr(C C) of the symmetric C
-        return cls(F, E, C, np.linalg.det(F), inverse_symmetric(C), I1, I2)
+        if J is None or np.shape(J) != shape:
+            J = np.linalg.det(F)
+        return cls(F, E, C, J, inverse_symmetric(C), I1, I2)
 
     def expand(self, a: np.ndarray) -> np.ndarray:
         """A (...,) field as (..., 1, 1), to scale 3x3 tensors."""

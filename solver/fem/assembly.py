@@ -285,14 +285,14 @@ class Assembler:
             self.restore_history(self.updated_history(u))
         self._dt_s = 0.0
 
-    def _law(self, b: CellBlock, name: str, reg: MaterialRegion, sl, F, E, tangent: bool):
+    def _law(self, b: CellBlock, name: str, reg: MaterialRegion, sl, F, E, tangent: bool, J=None):
         """S, 2 dS/dC of a chunk: the algorithmic ones (from the committed history and dt_s)
-        where the region has branches, else the elastic law's own."""
+        where the region has branches, else the elastic law's own (``J``: det F if known)."""
         law = b.law(name, reg, sl)
         H = b.chunk_history(name, sl)
         if H is None:
-            return law.pk2_and_tangent(F, E, tangent=tangent)
-        S, CC, _ = law.pk2_and_tangent(F, E, tangent=tangent, history=H, dt_s=self._dt_s)
+            return law.pk2_and_tangent(F, E, tangent=tangent, J=J)
+        S, CC, _ = law.pk2_and_tangent(F, E, tangent=tangent, history=H, dt_s=self._dt_s, J=J)
         return S, CC
 
     def volume_mm3(self) -> float:
@@ -365,9 +365,9 @@ class Assembler:
         Re = np.empty((ne, nn, 3)) if forces else None
         Ke = np.empty((ne, 3 * nn, 3 * nn)) if tangent else None
         for name, reg, sl, els in b.chunks_at():
-            F = self._checked_F(b, u, els)
+            F, J = self._checked_F(b, u, els, with_J=True)
             E = reg.field_V_per_mm * field_scale
-            S, CC = self._law(b, name, reg, sl, F, E, tangent)
+            S, CC = self._law(b, name, reg, sl, F, E, tangent, J)
             G = b.G[els]
             if forces:
                 Re[els] = self._element_forces(F, S, G)
@@ -376,12 +376,14 @@ class Assembler:
         return (Re.reshape(ne, -1) if forces else None), Ke
 
     @staticmethod
-    def _checked_F(b: CellBlock, u: np.ndarray, els: np.ndarray) -> np.ndarray:
+    def _checked_F(b: CellBlock, u: np.ndarray, els: np.ndarray, with_J: bool = False):
+        """F at the quadrature points of ``els`` (and its det, ``with_J``); raises
+        NonPositiveJacobian if any det F <= 0."""
         F = b.deformation_gradient(u, els)
         J = np.linalg.det(F)
         if not (J > 0).all():
             raise NonPositiveJacobian(f"det F = {J.min():.3g} <= 0")
-        return F
+        return (F, J) if with_J else F
 
     @staticmethod
     def _element_forces(F, S, G) -> np.ndarray:

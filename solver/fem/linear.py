@@ -125,7 +125,8 @@ def _mkl_threads_local(libmkl, n: int) -> int:
     """Set MKL's thread count for the calling thread (0: back to the global setting); returns
     the previous local setting."""
     fn = libmkl.MKL_Set_Num_Threads_Local
-    fn.restype, fn.argtypes = ctypes.c_int, [ctypes.c_int]
+    if fn.argtypes is None:  # its signature once (setting it cost ~0.1 ms at every call)
+        fn.restype, fn.argtypes = ctypes.c_int, [ctypes.c_int]
     return int(fn(n))
 
 
