@@ -13,7 +13,10 @@ then
 The peer runs at its cheapest setting within 1 % of its own converged u_z(4 kV) (hex20,
 50 x 2 x 1, 32 increments, SuperLU); frde runs `frde solve` on the same case with its default
 mesh and eps_r = 3.23 (the peer's value), once per linear solver in ``--frde-solvers`` (``auto``
-is PARDISO when the `fast` extra is installed), each the median of ``--repeat`` processes.
+is PARDISO when the `fast` extra is installed), each the median of ``--repeat`` processes,
+after one untimed warm-up process whose bytecode the timed ones reuse (``PYTHONPYCACHEPREFIX``
+in a temporary folder, ``PYTHONDONTWRITEBYTECODE`` removed: as an installed frde, compiled
+by pip, and as the peer's installed FElupe).
 """
 
 from __future__ import annotations
@@ -65,9 +68,10 @@ def main() -> None:
         case.write_text(CASE)
         out = Path(tmp) / "frde.json"
         frde = {}
+        bytecode = {"PYTHONPYCACHEPREFIX": str(Path(tmp) / "pycache")}
         for solver in args.frde_solvers.split(","):
             times = []
-            for _ in range(args.repeat):
+            for i in range(args.repeat + 1):  # the first: the warm-up, untimed
                 t, _ = timed(
                     [
                         sys.executable,
@@ -80,12 +84,14 @@ def main() -> None:
                         "--quiet",
                     ],
                     env={
-                        **os.environ,
+                        **{k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"},
+                        **bytecode,
                         "FRDE_LINEAR_SOLVER": solver,
                         "PYTHONPATH": f"{REPO}{os.pathsep}{os.environ.get('PYTHONPATH', '')}",
                     },
                 )
-                times.append(t)
+                if i:
+                    times.append(t)
             frde[solver] = (sorted(times)[len(times) // 2], json.loads(out.read_text()))
         t_peer, peer_out = timed(
             [str(args.peer_python), str(args.peer_script), *args.peer_args.split()]
