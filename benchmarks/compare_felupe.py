@@ -44,12 +44,17 @@ tip = "free"
 REPO = Path(__file__).resolve().parents[1]
 
 
-def timed(cmd: list[str], env=None) -> tuple[float, str]:
+def timed(cmd: list[str], env=None) -> tuple[float, str, float]:
+    """(wall s, stdout, CPU s: user + system of the process and its children, os.wait4)."""
     t0 = time.perf_counter()
-    out = subprocess.run(cmd, capture_output=True, text=True, env=env)
-    if out.returncode:
-        raise SystemExit(f"{' '.join(cmd)} failed:\n{out.stderr}")
-    return time.perf_counter() - t0, out.stdout
+    with tempfile.TemporaryFile("w+") as so, tempfile.TemporaryFile("w+") as se:
+        p = subprocess.Popen(cmd, stdout=so, stderr=se, text=True, env=env)
+        _, status, ru = os.wait4(p.pid, 0)
+        wall = time.perf_counter() - t0
+        so.seek(0), se.seek(0)
+        if status:
+            raise SystemExit(f"{' '.join(cmd)} failed:\n{se.read()}")
+        return wall, so.read(), ru.ru_utime + ru.ru_stime
 
 
 def main() -> None:
@@ -70,9 +75,9 @@ def main() -> None:
         frde = {}
         bytecode = {"PYTHONPYCACHEPREFIX": str(Path(tmp) / "pycache")}
         for solver in args.frde_solvers.split(","):
-            times = []
+            times, cpus = [], []
             for i in range(args.repeat + 1):  # the first: the warm-up, untimed
-                t, _ = timed(
+                t, _, cpu = timed(
                     [
                         sys.executable,
                         "-m",
@@ -92,25 +97,37 @@ def main() -> None:
                 )
                 if i:
                     times.append(t)
-            frde[solver] = (sorted(times)[len(times) // 2], json.loads(out.read_text()))
-        t_peer, peer_out = timed(
+                    cpus.append(cpu)
+            frde[solver] = (
+                sorted(times)[len(times) // 2],
+                json.loads(out.read_text()),
+                sorted(cpus)[len(cpus) // 2],
+            )
+        t_peer, peer_out, cpu_peer = timed(
             [str(args.peer_python), str(args.peer_script), *args.peer_args.split()]
         )
         p = json.loads(peer_out.strip().splitlines()[-1])
     uz_peer = p["uz_tip_mm"]["4000"]
-    print(f"{'code':16} {'process s':>10} {'DOFs':>7} {'Newton its':>10} {'u_z(4 kV) mm':>13}")
-    for t, r in frde.values():
+    print(
+        f"{'code':16} {'process s':>10} {'CPU s':>7} {'DOFs':>7} {'Newton its':>10} "
+        f"{'u_z(4 kV) mm':>13}"
+    )
+    for t, r, cpu in frde.values():
         name = f"frde ({r['provenance']['linear_solver']})"
         print(
-            f"{name:16} {t:10.2f} {r['provenance']['dofs']:>7} "
+            f"{name:16} {t:10.2f} {cpu:7.2f} {r['provenance']['dofs']:>7} "
             f"{r['provenance']['newton_iterations']:>10} {r['steps'][-1]['tip_uz_mm']:13.4f}"
         )
     print(
-        f"{'FElupe (scipy)':16} {t_peer:10.2f} {p['dofs']:>7} {p['newton_iterations']:>10} "
-        f"{uz_peer:13.4f}"
+        f"{'FElupe (scipy)':16} {t_peer:10.2f} {cpu_peer:7.2f} {p['dofs']:>7} "
+        f"{p['newton_iterations']:>10} {uz_peer:13.4f}"
     )
-    for t, r in frde.values():
-        print(f"speed-up (FElupe / frde {r['provenance']['linear_solver']}): {t_peer / t:.2f}x")
+    for t, r, cpu in frde.values():
+        print(
+            f"speed-up (FElupe / frde {r['provenance']['linear_solver']}): {t_peer / t:.2f}x "
+            f"wall, {cpu_peer / cpu:.2f}x CPU"
+        )
+    print(f"load average {os.getloadavg()[0]:.1f} (at the end)")
 
 
 if __name__ == "__main__":
