@@ -74,6 +74,11 @@ class MaterialSpec(_Spec):
     lambda_lock: float | None = Field(
         None, gt=1.0, le=1e3, description="Arruda-Boyce locking stretch of the C10 part"
     )
+    branch_update: Literal["exponential", "shutov"] | None = Field(
+        None,
+        description="the branches' discrete update: exponential (second order, the default) "
+        "or shutov (first order, Shutov-Landgraf-Ihlemann)",
+    )
     # --- failure limits (solver.margins, docs/failure-margins.md); absent: the preset's
     breakdown_V_per_mm: float | None = Field(
         None, gt=0.0, le=1e7, description="true-field breakdown strength at area stretch 1"
@@ -162,6 +167,7 @@ class MaterialSpec(_Spec):
             eps_r=self.eps_r,
             bulk_modulus=self.bulk_modulus_MPa,
             lambda_lock=self.lambda_lock,
+            branch_update=self.branch_update,
             branches=None
             if self.branches is None
             else tuple((b.mu_MPa, b.tau_s) for b in self.branches),
@@ -322,9 +328,8 @@ class TimeFields(_Spec):
         """The ``TimeLoading`` of these fields (None without time)."""
         if not self.timed:
             return None
-        from frde.solver.fem.time_loading import DEFAULT_TIME_RTOL, TimeLoading
+        from frde.solver.fem.time_loading import TimeLoading
 
-        rtol = DEFAULT_TIME_RTOL if rtol is None else rtol
         sine = self.sine
         if sine is not None:
             return TimeLoading.from_fields(
@@ -357,12 +362,13 @@ class SolverSpec(_Spec):
     max_steps: int = Field(
         200, ge=1, le=100000, description="arc length: steps per stage before the path stops"
     )
-    time_rtol: float = Field(
-        4e-4,
+    time_rtol: float | None = Field(
+        None,
         gt=0.0,
         le=1.0,
         description="time stepping: tolerance of the step control (the "
-        "branches' local error relative to the strain and its change in the step)",
+        "branches' local error relative to the strain and its change in the step); absent: "
+        "1e-3 for the exponential branch update, 4e-4 for shutov",
     )
     linear: Literal["auto", "direct", "iterative"] = Field(
         "auto",

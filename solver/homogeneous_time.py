@@ -4,7 +4,7 @@
   deformation F held (or varied) over a list of times (relaxation at a held stretch).
 - ``film_history``: the free equal-biaxial film (F = diag(l, l, l3)) under a history of the
   nominal field E3 (V/mm) through its thickness: creep under a held voltage and the delayed
-  pull-in, with the same discrete update (Shutov-Landgraf-Ihlemann, see
+  pull-in, with the same discrete update (the material's ``branch_update``, see
   ``solver.material_terms.MaxwellBranch``) that the FE solver uses at each quadrature point.
 
 Each state at time t_{n+1} is the equilibrium of the algorithmic stress with the history Cv_n
@@ -19,7 +19,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from frde.solver.material import FiberDE
-from frde.solver.material_terms import Kinematics
 
 
 def _as_times(times_s) -> np.ndarray:
@@ -32,9 +31,9 @@ def _as_times(times_s) -> np.ndarray:
 
 
 def held_stretch_history(mat: FiberDE, F: np.ndarray, times_s: Sequence[float]) -> np.ndarray:
-    """Cv of every branch at each time for the homogeneous deformation ``F`` ((3, 3), or
+    """The history at each time for the homogeneous deformation ``F`` ((3, 3), or
     (n, 3, 3) one per time) applied at the first time from the undeformed history.
-    Returns (n, n_branches, 3, 3)."""
+    Returns (n, history_slots, 3, 3): the branches' Cv (then Cbar, exponential update)."""
     t = _as_times(times_s)
     F = np.asarray(F, dtype=float)
     Fs = np.broadcast_to(F, (len(t), 3, 3))
@@ -42,10 +41,7 @@ def held_stretch_history(mat: FiberDE, F: np.ndarray, times_s: Sequence[float]) 
     out = []
     for i, Fi in enumerate(Fs):
         dt = 0.0 if i == 0 else t[i] - t[i - 1]
-        k = Kinematics.of(Fi, None)
-        Cv = np.stack(
-            [b.update(k, Cv[j], dt) for j, b in enumerate(mat.branch_terms)], axis=0
-        ).reshape(Cv.shape)
+        Cv = mat.updated_history(Fi, Cv, dt)
         out.append(Cv)
     return np.array(out)
 
@@ -178,7 +174,7 @@ def film_history(
         if status != "completed":
             break
     xi = (
-        np.sqrt(np.array(out["xi"])[:, :, 0, 0])
+        np.sqrt(np.array(out["xi"])[:, : len(mat.branches), 0, 0])
         if mat.has_history
         else np.zeros((len(out["t"]), 0))
     )

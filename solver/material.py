@@ -11,9 +11,13 @@ Energy per reference volume, in MPa (= N/mm^2 = mJ/mm^3), for deformation gradie
 
 With ``lambda_lock`` the C10 part is an Arruda-Boyce network of the same initial shear
 modulus 2 C10. The Maxwell branches (``branches``, viscoelasticity) need the history of their
-internal variables Cv: ``pk2_and_tangent(F, E, history=Cv_n, dt_s=dt)`` returns the updated
-history too. Without a history the branches are taken as relaxed (they carry no stress): the
-elastic path is then exactly the one of a material without branches, at no extra cost.
+internal variables Cv: ``pk2_and_tangent(F, E, history=H_n, dt_s=dt)`` returns the updated
+history too. The history H holds the Cv of every branch and, with the default second-order
+``branch_update = "exponential"``, one more slot: Cbar of the committed state
+(``history_slots``); ``branch_update = "shutov"`` is the first-order update of Shutov,
+Landgraf & Ihlemann (Cv only). Without a history the branches are taken as relaxed (they carry
+no stress): the elastic path is then exactly the one of a material without branches, at no
+extra cost.
 
 Every kernel is pure and batch-first: leading axes of ``F`` and ``E`` broadcast.
 All derivatives are taken with the nominal field ``E`` held fixed. The four parts are the
@@ -32,6 +36,7 @@ import numpy as np
 from frde.solver.material_terms import (
     I3,
     SWITCH_ROUNDOFF,
+    UPDATES,
     ArrudaBoyce,
     FiberFamilies,
     IdealDielectric,
@@ -90,6 +95,9 @@ class FiberDE:
     # viscoelasticity (issue 23): equilibrium network and Maxwell branches
     lambda_lock: float | None = None
     branches: tuple[tuple[float, float], ...] = ()
+    branch_update: str = "exponential"
+    """The branches' discrete update (``material_terms.UPDATES``): "exponential" (second
+    order, needs Cbar_n in the history) or "shutov" (first order, the issue's)."""
 
     def __post_init__(self) -> None:
         def need(ok: bool, what: str, allowed: str) -> None:
@@ -124,6 +132,8 @@ class FiberDE:
             need(math.isfinite(tau_b) and tau_b > 0, f"branches[{i}].tau_s (= {tau_b})", "> 0")
             norm.append((mu_b, tau_b))
         object.__setattr__(self, "branches", tuple(norm))
+        need(self.branch_update in UPDATES, f"branch_update (= {self.branch_update!r})",
+             f"one of {UPDATES}")  # fmt: skip
 
     # ------------------------------------------------------------------ derived constants
     @property
@@ -196,7 +206,7 @@ class FiberDE:
     @property
     def branch_terms(self) -> tuple[MaxwellBranch, ...]:
         """The Maxwell branches (empty for an elastic material)."""
-        return tuple(MaxwellBranch(mu, tau) for mu, tau in self.branches)
+        return tuple(MaxwellBranch(mu, tau, self.branch_update) for mu, tau in self.branches)
 
     @property
     def has_history(self) -> bool:
@@ -208,16 +218,57 @@ class FiberDE:
         """mu + sum mu_B, MPa: the initial shear modulus of a step load (unrelaxed branches)."""
         return self.shear_modulus + sum(mu for mu, _tau in self.branches)
 
+    @property
+    def history_slots(self) -> int:
+        """3x3 slots of the history per point: the branches' Cv, then (exponential update,
+        with branches) Cbar of the committed state."""
+        nb = len(self.branches)
+        return nb + 1 if nb and self.branch_update == "exponential" else nb
+
     def initial_history(self, shape: tuple[int, ...] = ()) -> np.ndarray:
-        """The undeformed history: Cv = I for every branch, shape (*shape, n_branches, 3, 3)."""
-        return np.broadcast_to(I3, (*shape, len(self.branches), 3, 3)).copy()
+        """The undeformed history: Cv = I for every branch (and Cbar = I), shape
+        (*shape, history_slots, 3, 3)."""
+        return np.broadcast_to(I3, (*shape, self.history_slots, 3, 3)).copy()
+
+    def _updated(self, k: Kinematics, history: np.ndarray, dt_s: float, acc=None):
+        """(sum of the branches' algorithmic S, the updated history) from the history of
+        shape (..., history_slots, 3, 3); with ``acc`` (a TangentSum) adds their tangent."""
+        if not (math.isfinite(dt_s) and dt_s >= 0):
+            raise ValueError(f"dt_s (= {dt_s}) must be a finite number >= 0")
+        history = np.asarray(history, dtype=float)
+        if history.shape[-3:] != (self.history_slots, 3, 3):
+            raise ValueError(
+                f"history must have shape (..., {self.history_slots}, 3, 3), got {history.shape}"
+            )
+        nb = len(self.branches)
+        Cbar_n = history[..., nb, :, :] if self.history_slots > nb else None
+        S, new = 0.0, []
+        for b, term in enumerate(self.branch_terms):
+            Sb, Cv = term.algorithmic(k, history[..., b, :, :], dt_s, acc, Cbar_n=Cbar_n)
+            S = S + Sb
+            new.append(Cv)
+        if Cbar_n is not None:
+            new.append(k.expand(k.J ** (-2 / 3)) * k.C)
+        shape = np.broadcast_shapes(k.J.shape, history.shape[:-3])
+        new_history = (
+            np.stack([np.broadcast_to(c, (*shape, 3, 3)) for c in new], axis=-3)
+            if new
+            else np.zeros((*shape, 0, 3, 3))
+        )
+        return S, new_history
+
+    def updated_history(self, F: np.ndarray, history: np.ndarray, dt_s: float) -> np.ndarray:
+        """The history a step to F (..., 3, 3) with the time increment dt_s (s) commits from
+        ``history`` (the update the FE solver and the material point share)."""
+        return self._updated(Kinematics.of(F, None), history, dt_s)[1]
 
     # ------------------------------------------------------------------ energy and stresses
     def energy(
         self, F: np.ndarray, E: np.ndarray | None = None, history: np.ndarray | None = None
     ) -> np.ndarray:
         """Strain + electric energy per reference volume W, shape (...), MPa; with
-        ``history`` (..., n_branches, 3, 3) the branches' energy at that fixed Cv is added."""
+        ``history`` (..., history_slots, 3, 3) the branches' energy at that fixed Cv is
+        added."""
         k = Kinematics.of(F, E)
         W = sum(t.energy(k) for t in self.terms)
         if history is not None:
@@ -243,9 +294,10 @@ class FiberDE:
     ):
         """S (..., 3, 3) and 2 dS/dC (..., 3, 3, 3, 3) in one pass (None when tangent=False).
 
-        With ``history`` (the branches' Cv_n, (..., n_branches, 3, 3)) and the time step
-        ``dt_s`` (s, >= 0; 0 = an instantaneous step): (S, 2 dS/dC, Cv_{n+1}), the
-        algorithmic stress of the updated branches and its consistent tangent at fixed Cv_n.
+        With ``history`` (the committed H_n, (..., history_slots, 3, 3): the branches' Cv_n
+        and, exponential update, Cbar_n) and the time step ``dt_s`` (s, >= 0; 0 = an
+        instantaneous step): (S, 2 dS/dC, H_{n+1}), the algorithmic stress of the updated
+        branches and its consistent tangent at fixed H_n.
         """
         k = Kinematics.of(F, E)
         if history is None:
@@ -257,25 +309,8 @@ class FiberDE:
         S = sum(t.stress(k) for t in terms)
         acc = TangentSum(k) if tangent else None
         if history is not None:
-            if not (math.isfinite(dt_s) and dt_s >= 0):
-                raise ValueError(f"dt_s (= {dt_s}) must be a finite number >= 0")
-            history = np.asarray(history, dtype=float)
-            if history.shape[-3:] != (len(self.branches), 3, 3):
-                raise ValueError(
-                    f"history must have shape (..., {len(self.branches)}, 3, 3), "
-                    f"got {history.shape}"
-                )
-            new = []
-            for b, term in enumerate(self.branch_terms):
-                Sb, Cv = term.algorithmic(k, history[..., b, :, :], dt_s, acc)
-                S = S + Sb
-                new.append(Cv)
-            shape = np.broadcast_shapes(k.J.shape, history.shape[:-3])
-            new_history = (
-                np.stack([np.broadcast_to(c, (*shape, 3, 3)) for c in new], axis=-3)
-                if new
-                else np.zeros((*shape, 0, 3, 3))
-            )
+            Sb, new_history = self._updated(k, history, dt_s, acc)
+            S = S + Sb
         if not tangent:
             return (S, None) if history is None else (S, None, new_history)
         for t in terms:
@@ -381,7 +416,7 @@ def preset(name: str, fiber_angle_deg: float | None = None, **overrides) -> Fibe
 
     For "cotton-silicone" k1 follows the fibre angle (Table 2 and the complementary-angle rule)
     and eps_r the Maxwell-Garnett estimate; ``overrides`` (c10, c01, k1, k2, eps_r,
-    bulk_modulus, lambda_lock, branches) replace any preset value.
+    bulk_modulus, lambda_lock, branches, branch_update) replace any preset value.
     """
     if name not in PRESETS:
         raise ValueError(f"material must be one of {sorted(PRESETS)}, got {name!r}")
@@ -399,7 +434,10 @@ def preset(name: str, fiber_angle_deg: float | None = None, **overrides) -> Fibe
         for k in ("fiber_reference_axis", "fiber_plane_normal")
         if overrides.get(k) is not None
     }
-    known = {"c10", "c01", "k1", "k2", "eps_r", "bulk_modulus", "lambda_lock", "branches"}
+    known = {
+        "c10", "c01", "k1", "k2", "eps_r", "bulk_modulus", "lambda_lock", "branches",
+        "branch_update",
+    }  # fmt: skip
     unknown = set(overrides) - known
     if unknown:
         raise ValueError(f"unknown material parameter(s): {sorted(unknown)}")

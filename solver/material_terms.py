@@ -358,24 +358,67 @@ def _box_sym(A: np.ndarray) -> np.ndarray:
     return 0.5 * (t + np.swapaxes(t, -1, -2))
 
 
+UPDATES = ("exponential", "shutov")
+"""The discrete updates of a Maxwell branch (``MaxwellBranch.scheme``)."""
+
+
+def _exp_weights(D: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(c0, a, b) = (e^-D, int_0^1 e^-D(1-s) s ds, int_0^1 e^-D(1-s) (1-s) ds) * D: the
+    weights of Cv_n, Cbar_{n+1} and Cbar_n in the exponential update (D = dt lambda_n >= 0;
+    b by its series below 1e-3, where the closed form cancels)."""
+    c0 = np.exp(-D)
+    one = -np.expm1(-D)  # 1 - e^-D
+    Ds = np.maximum(D, 1e-3)
+    b = np.where(
+        D < 1e-3, D * (0.5 - D * (1 / 3 - D * (1 / 8 - D / 30))), (one - Ds * np.exp(-Ds)) / Ds
+    )
+    return c0, one - b, b
+
+
+def interpolation_weight(D: np.ndarray) -> np.ndarray:
+    """g(D) = int_0^1 e^-Du u (1 - u) du (1/6 at D = 0, ~ 1/D^2 for D >> 1): the weight of
+    the quadratic part of Cbar(t) over a step in the exponential update (step control)."""
+    D = np.asarray(D, dtype=float)
+    Ds = np.maximum(D, 0.05)
+    return np.where(
+        D < 0.05,
+        1 / 6 - D * (1 / 12 - D * (1 / 40 - D * (1 / 180 - D / 1008))),
+        (Ds - 2 + np.exp(-Ds) * (Ds + 2)) / Ds**3,
+    )
+
+
 @dataclass(frozen=True)
 class MaxwellBranch:
     """A non-equilibrium neo-Hookean branch on the isochoric C, MPa:
     psi_B = mu/2 (tr(Cbar Cv^-1) - 3), Cbar = J^-2/3 C, with the internal variable Cv
     (symmetric, det Cv = 1, (..., 3, 3)) and the relaxation time ``tau`` (s).
 
-    Evolution (Shutov, Landgraf & Ihlemann 2013): dCv/dt = (Cbar - tr(Cbar Cv^-1)/3 Cv)/tau,
-    integrated by their explicit-in-Cbar update
-    Cv_{n+1} = unimodular(Cv_n + dt/tau Cbar_{n+1}), unimodular(A) = det(A)^-1/3 A,
-    so the algorithmic stress depends on C_{n+1} and the history Cv_n only.
+    Evolution (Shutov, Landgraf & Ihlemann 2013): dCv/dt = (Cbar - tr(Cbar Cv^-1)/3 Cv)/tau.
+    It keeps det Cv = 1, so its solution is Cv(t) = unimodular(Cv_n + int w(s) Cbar(s) ds/tau),
+    unimodular(A) = det(A)^-1/3 A, with a positive scalar weight w. Two discrete updates
+    (``scheme``), both explicit in Cbar of the new step (the algorithmic stress depends on
+    C_{n+1} and the history only) and both exactly unimodular:
+
+    - "shutov" (theirs, first order): Cv_{n+1} = unimodular(Cv_n + dt/tau Cbar_{n+1});
+    - "exponential" (second order): w(s) = exp(lambda_n (s - t_n)) with the rate
+      lambda_n = tr(Cbar_n Cv_n^-1)/(3 tau) of the committed state and Cbar linear in time
+      over the step, Cv_{n+1} = unimodular(e^-D Cv_n + (a Cbar_{n+1} + b Cbar_n)/r),
+      r = lambda_n tau, D = r dt/tau, a and b of ``_exp_weights``. It needs Cbar_n (the
+      ``Cbar_n`` argument) and is exact for the small-strain Maxwell branch under a strain
+      linear in time over the step.
 
     ``energy``/``stress``/``add_tangent`` take the fixed Cv (the stored energy, its
     derivative S = 2 dpsi/dC and 2 dS/dC at fixed Cv); ``update`` is the step;
     ``algorithmic`` gives the updated stress and adds the consistent tangent
-    2 dS_{n+1}/dC_{n+1} at fixed Cv_n (the fixed-Cv part plus the part through Cv_{n+1})."""
+    2 dS_{n+1}/dC_{n+1} at fixed history (the fixed-Cv part plus the part through Cv_{n+1})."""
 
     mu: float
     tau: float
+    scheme: str = "shutov"
+
+    def __post_init__(self) -> None:
+        if self.scheme not in UPDATES:
+            raise ValueError(f"scheme must be one of {UPDATES}, got {self.scheme!r}")
 
     @staticmethod
     def _a(k: Kinematics) -> np.ndarray:
@@ -404,19 +447,39 @@ class MaxwellBranch:
         """Adds 2 dS/dC at fixed Cv."""
         self._add_fixed(k, t, inverse_symmetric(Cv))
 
-    def update(self, k: Kinematics, Cv_n: np.ndarray, dt_s: float) -> np.ndarray:
-        """Cv_{n+1} = unimodular(Cv_n + dt/tau Cbar_{n+1}), (..., 3, 3)."""
-        A = Cv_n + (dt_s / self.tau) * self._a(k) * k.C
+    def _A(self, k: Kinematics, Cv_n: np.ndarray, dt_s: float, Cbar_n: np.ndarray | None):
+        """(A, h): Cv_{n+1} = unimodular(A), h (scalar or (..., 1, 1)) the factor of
+        Cbar_{n+1} in A."""
+        Jm = self._a(k)
+        if self.scheme == "shutov":
+            h = dt_s / self.tau
+            return Cv_n + h * Jm * k.C, h
+        if Cbar_n is None:
+            raise ValueError("the exponential update needs Cbar_n (the committed Cbar)")
+        r = (Cbar_n * inverse_symmetric(Cv_n)).sum(axis=(-2, -1)) / 3  # lambda_n tau >= 1
+        c0, a, b = _exp_weights(r * (dt_s / self.tau))
+        c0, h, b = (np.asarray(x)[..., None, None] for x in (c0, a / r, b / r))
+        return c0 * Cv_n + h * (Jm * k.C) + b * Cbar_n, h
+
+    def update(
+        self, k: Kinematics, Cv_n: np.ndarray, dt_s: float, Cbar_n: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Cv_{n+1} of the branch's ``scheme`` (see the class doc), (..., 3, 3)."""
+        A, _h = self._A(k, Cv_n, dt_s, Cbar_n)
         return A * k.expand(det_symmetric(A) ** (-1 / 3))
 
     def algorithmic(
-        self, k: Kinematics, Cv_n: np.ndarray, dt_s: float, t: TangentSum | None = None
+        self,
+        k: Kinematics,
+        Cv_n: np.ndarray,
+        dt_s: float,
+        t: TangentSum | None = None,
+        Cbar_n: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """(S_{n+1}, Cv_{n+1}): the stress at the updated Cv; with ``t`` also adds the
-        consistent tangent 2 dS_{n+1}/dC_{n+1} (Cv_n fixed) into it."""
-        h = dt_s / self.tau
+        consistent tangent 2 dS_{n+1}/dC_{n+1} (Cv_n, Cbar_n fixed) into it."""
         Jm = self._a(k)
-        A = Cv_n + h * Jm * k.C
+        A, h = self._A(k, Cv_n, dt_s, Cbar_n)
         d = det_symmetric(A)
         Cv = A * k.expand(d ** (-1 / 3))
         G = inverse_symmetric(Cv)
@@ -424,7 +487,7 @@ class MaxwellBranch:
         if t is None or self.mu == 0.0:
             return S, Cv
         self._add_fixed(k, t, G)
-        if h == 0.0:
+        if dt_s == 0.0:
             return S, Cv
         Ai = inverse_symmetric(A)
         coef = 2 * a * h * Jm * k.expand(d ** (1 / 3))  # (..., 1, 1)

@@ -7,7 +7,8 @@ forces in N.
 
 History (viscoelastic Maxwell branches, ``FiberDE.branches``): each cell block holds the
 committed internal variables Cv per (element, quadrature point) of every region with branches
-(``CellBlock.history``, region -> (n_region_elements, nq, n_branches, 3, 3)) and the assembler
+(``CellBlock.history``, region -> (n_region_elements, nq, history_slots, 3, 3): the branches'
+Cv, then Cbar of the committed state for the exponential update) and the assembler
 the time increment ``dt_s`` of the step being solved. Forces and tangents are the algorithmic
 ones of that step (the update from the committed history); ``commit(u)`` takes the updated
 history at a converged state and sets ``dt_s`` to 0, so a failed or cut-back step never
@@ -262,8 +263,6 @@ class Assembler:
     def updated_history(self, u: np.ndarray, dt_s: float | None = None):
         """The history (a ``history_snapshot``) that the step to the state u (flat or
         (n_nodes, 3)) commits, with the time increment ``dt_s`` (default: the assembler's)."""
-        from frde.solver.material_terms import Kinematics
-
         dt = self._dt_s if dt_s is None else dt_s
         disp, _ = self.split(u)
         out = []
@@ -272,10 +271,8 @@ class Assembler:
             for name, reg, sl, els in b.chunks_at():
                 if name not in new:
                     continue
-                k = Kinematics.of(b.deformation_gradient(disp, els), None)
-                H = b.history[name][sl]
-                for i, term in enumerate(reg.material.branch_terms):
-                    new[name][sl, :, i] = term.update(k, H[:, :, i], dt)
+                F = b.deformation_gradient(disp, els)
+                new[name][sl] = reg.material.updated_history(F, b.history[name][sl], dt)
             out.append(new)
         return out
 
@@ -521,7 +518,8 @@ class Assembler:
                     S = law.pk2_and_tangent(F, E, tangent=False, history=H)[0]
                     sig = F @ S @ np.swapaxes(F, -1, -2) / np.linalg.det(F)[..., None, None]
                     out["cauchy_MPa"][g] = avg(sig)
-                    lam_v = np.sqrt(np.linalg.eigvalsh(H)[..., -1])  # (n, nq, nb)
+                    nbr = len(reg.material.branches)  # the Cv slots (then Cbar_n)
+                    lam_v = np.sqrt(np.linalg.eigvalsh(H[:, :, :nbr])[..., -1])  # (n, nq, nb)
                     out["viscous_stretch"][g, : lam_v.shape[-1]] = avg(lam_v)
                 out["nominal_field_V_per_mm"][g] = avg(E)
                 out["nominal_displacement_C_per_mm2"][g] = 1e-3 * avg(

@@ -25,11 +25,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-DEFAULT_TIME_RTOL = 4e-4
-"""Default tolerance of the time step control: the local error of the branches' Cv, weighted
-by their share of the shear modulus, relative to the strain and its change in the step
-(``solver.fem.stepping.time``). docs/viscoelasticity.md says how it was chosen (the film's
-creep stroke and the B3a-size bilayer's tip within 0.1 % of the time-converged answers)."""
+DEFAULT_TIME_RTOL = {"exponential": 1e-3, "shutov": 4e-4}
+"""Default tolerance of the time step control per branch update (``FiberDE.branch_update``):
+the local error of the branches, weighted by their share of the shear modulus, relative to the
+strain and its change in the step (``solver.fem.stepping.time``). docs/viscoelasticity.md says
+how they were chosen (the film's creep stroke, ramped and held, and the B3a-size bilayer's tip
+within 0.1 % of the time-converged answers)."""
 
 LOG_SPAN = 1e-3
 """Log report spacing: the first report at this fraction of the duration."""
@@ -39,14 +40,15 @@ LOG_SPAN = 1e-3
 class TimeLoading:
     """lam(t) = interp(t, times_s, factors) over t in [0, times_s[-1]] (s); reports at
     ``report_times_s`` (increasing, in [0, duration]); ``rtol`` the step control's tolerance
-    (``solver.fem.stepping.time``); ``fixed_step_s``: uniform steps instead of the error
-    control (tests); ``sine`` = (offset, amplitude, frequency_Hz): lam(t) = offset +
-    amplitude sin(2 pi f t) instead of the interpolation (``times_s`` = (0, duration))."""
+    (``solver.fem.stepping.time``; None: ``DEFAULT_TIME_RTOL`` of the branches' update);
+    ``fixed_step_s``: uniform steps instead of the error control (tests); ``sine`` = (offset,
+    amplitude, frequency_Hz): lam(t) = offset + amplitude sin(2 pi f t) instead of the
+    interpolation (``times_s`` = (0, duration))."""
 
     times_s: tuple[float, ...]
     factors: tuple[float, ...]
     report_times_s: tuple[float, ...]
-    rtol: float = DEFAULT_TIME_RTOL
+    rtol: float | None = None
     fixed_step_s: float | None = None
     sine: tuple[float, float, float] | None = None
 
@@ -94,7 +96,7 @@ class TimeLoading:
         hold_s: float = 0.0,
         waveform: Sequence[Sequence[float]] | None = None,
         report_spacing: str = "linear",
-        rtol: float = DEFAULT_TIME_RTOL,
+        rtol: float | None = None,
         sine: tuple[float, float, float] | None = None,
     ) -> TimeLoading:
         """From the case fields (see the module doc); ``n_reports`` reports over the

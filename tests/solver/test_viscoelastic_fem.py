@@ -23,15 +23,17 @@ def test_history_update_is_the_material_points_and_commit_is_consistent():
     mesh, asm, _ = homogeneous_block(VISCO, field=(0.0, 0.0, 2000.0))
     assert asm.has_history
     H0 = asm.blocks[0].history["body"]
-    assert H0.shape == (mesh.n_elements, 27, 2, 3, 3) and np.all(H0 == np.eye(3))
+    # two branches' Cv and the committed Cbar (the exponential update)
+    assert H0.shape == (mesh.n_elements, 27, 3, 3, 3) and np.all(H0 == np.eye(3))
     u = _homogeneous_u(mesh, F_HOM)
     asm.dt_s = 0.3
     r_step, _, _ = asm.assemble(u, 1.0, tangent=False)
     new = asm.updated_history(u)[0]["body"]
     k = Kinematics.of(F_HOM, None)
     for b, term in enumerate(VISCO.branch_terms):
-        expect = term.update(k, np.eye(3), 0.3)
+        expect = term.update(k, np.eye(3), 0.3, Cbar_n=np.eye(3))
         assert np.abs(new[:, :, b] - expect).max() <= 1e-13
+    assert np.abs(new[:, :, 2] - np.linalg.det(F_HOM) ** (-2 / 3) * k.C).max() <= 1e-13
     asm.commit(u)
     assert asm.dt_s == 0.0 and np.array_equal(asm.blocks[0].history["body"], new)
     # the stress of the step equals the stress at the committed history (dt = 0)
@@ -49,7 +51,7 @@ def test_history_update_is_the_material_points_and_commit_is_consistent():
     assert np.array_equal(asm.blocks[0].history["body"], snap[0]["body"])
     assert np.allclose(asm.element_averages(u, 1.0)["cauchy_MPa"], avg_then["cauchy_MPa"])
     # the viscous stretch field: sqrt of the largest eigenvalue of Cv, per branch
-    lam_v = np.sqrt(np.linalg.eigvalsh(snap[0]["body"][0, 0])[:, -1])
+    lam_v = np.sqrt(np.linalg.eigvalsh(snap[0]["body"][0, 0, :2])[:, -1])
     assert np.allclose(avg_then["viscous_stretch"][0], lam_v, rtol=1e-12)
 
 
@@ -111,7 +113,6 @@ def _film_case(e_norm, hold_s, bulk_ratio=1e5, branches=True, **loading):
             "loading": ld}  # fmt: skip
 
 
-@pytest.mark.slow
 def test_film_at_default_settings_meets_the_issue_numbers():
     from frde.solver.run import solve_case
 
@@ -121,7 +122,7 @@ def test_film_at_default_settings_meets_the_issue_numbers():
     assert sorted(got) == [float(t) for t in range(11)]
     for t, ref in ISSUE.items():  # within 0.1 % of the stroke (stretch - 1)
         assert abs(got[t] - ref) <= 1e-3 * (ref - 1.0), (t, got[t], ref)
-    assert res["provenance"]["work"]["time_steps"] < 600
+    assert res["provenance"]["work"]["time_steps"] < 60  # 38 with the exponential update
 
 
 def test_film_at_default_settings_meets_the_issue_numbers_up_to_tau():
@@ -162,7 +163,6 @@ def _ramped_film_stroke_errors(t_end_s, n_reports):
     return t, (got - ref) / (ref - 1.0)
 
 
-@pytest.mark.slow
 def test_ramped_film_at_default_settings_is_within_0p1_percent_of_the_ode():
     """The load changes while the branch relaxes: at default settings the stroke at every
     report of a ramp over tau is within 0.1 % of the ODE's (the absolute estimate on Cv that
@@ -255,7 +255,7 @@ def test_delayed_pull_in_ends_with_a_limit_point_in_time():
     from tests.solver.test_viscoelastic import _fold_time_ode
 
     t_fold, lam_star = _fold_time_ode(0.8)
-    case = {**_film_case(0.8, 8.0), "solver": {"time_rtol": 1e-2}}
+    case = {**_film_case(0.8, 8.0), "solver": {"time_rtol": 3e-3}}
     res = solve_case(case)
     assert res["status"] == "limit_point" and "fold reached in time" in res["message"]
     (lp,) = res["limit_points"]

@@ -5,10 +5,8 @@ t_{n+1} with the viscoelastic branches' algorithmic stress from the committed hi
 and dt = t_{n+1} - t_n (the assembler's ``dt_s``), and commits the updated history only when
 the step is accepted: a failed or rejected step leaves the history as it was.
 
-Step control: a first-order update (Shutov-Landgraf-Ihlemann) has the local error
-dt^2/2 |d2Cv/dt2|, estimated from this step's and the previous step's rates of Cv,
-delta = dt^2/(dt + dt_prev) |dCv_{n+1}/dt - dCv_n/dt_prev| (per entry of every quadrature
-point). It is weighted by the branch's share w_B = mu_B / mu_0 of its region's initial shear
+Step control: a local error delta of the branches' update per entry of every quadrature
+point, weighted by the branch's share w_B = mu_B / mu_0 of its region's initial shear
 modulus (the stress error it makes) and measured against the strain it acts on:
 
     err = max(w_B delta) / (ds + CREEP_SHARE s),   accepted when err <= rtol,
@@ -16,12 +14,25 @@ modulus (the stress error it makes) and measured against the strain it acts on:
 with s = max |Cbar - I| and ds = max |Cbar_{n+1} - Cbar_n| over the points of the regions
 with branches. Under a changing load (a ramp) ds dominates and rtol bounds the error relative
 to the step's change of the state (the lag of the update, which accumulates over the ramp);
-under a held load (creep, relaxation) the term in s does. A rejected step is retried with a
-smaller dt; the next dt is dt (rtol/err)^(1/p) (x 0.9, at most doubled), p = 2 - ds/(ds +
-CREEP_SHARE s) the order of err in dt. A step lands on every breakpoint of the waveform (the
-estimate restarts after one, where the rate jumps) and on every report time (a step that
-would leave a sliver before one is split in two halves instead). Without branches err = 0:
-the steps are the report intervals (time changes nothing).
+under a held load (creep, relaxation) the term in s does.
+
+- The exponential update (``FiberDE.branch_update``, the default; second order) is exact for
+  a Cbar linear in time over the step in the small-strain limit: its error is that of the
+  linear interpolation of Cbar, delta = dt^3 g(dt/tau_B) |c2| / tau_B, with c2 the second
+  divided difference of Cbar over t_{n-1}, t_n, t_{n+1} and g of
+  ``material_terms.interpolation_weight`` (1/6 for dt << tau, ~ (tau/dt)^2 beyond: a branch
+  that relaxes within the step no longer limits it); the order of err in dt is
+  p = 3 - ds/(ds + CREEP_SHARE s).
+- The first-order Shutov-Landgraf-Ihlemann update has the local error dt^2/2 |d2Cv/dt2|,
+  estimated from this step's and the previous step's rates of Cv,
+  delta = dt^2/(dt + dt_prev) |dCv_{n+1}/dt - dCv_n/dt_prev|; p = 2 - ds/(ds + CREEP_SHARE s).
+
+A rejected step is retried with a smaller dt; the next dt is dt (rtol/err)^(1/p) (x 0.9, at
+most doubled). The default rtol is the update's (``time_loading.DEFAULT_TIME_RTOL``). A step
+lands on every breakpoint of the waveform (the estimate restarts after one, where the rate
+jumps) and on every report time (a step that would leave a sliver before one is split in two
+halves instead). Without branches err = 0: the steps are the report intervals (time changes
+nothing).
 
 The predictor extrapolates the converged path in time with 2, 3 or 4 points (linear to
 cubic); the order is picked by the Newton work it has cost so far (``_PredictorChoice``): a
@@ -34,7 +45,9 @@ time (a fold reached in time, e.g. delayed pull-in under a held voltage): the la
 state is added to the run's limit points with ``time_s`` and ``limit_kind = "fold_in_time"``.
 
 A step load (lam(0) != 0) is applied at t = 0 with dt = 0 (the instantaneous response, the
-branches undeformed) by the adaptive cut-back in lam, and reported at t = 0 (0+).
+branches undeformed) by the adaptive cut-back in lam, and reported at t = 0 (0+). The state
+the stage starts from (0+, or the end of an untimed stage before) is committed at dt = 0: the
+branches' Cv stay as they are, and the exponential update's Cbar_n becomes that state's.
 """
 
 from __future__ import annotations
@@ -46,6 +59,7 @@ from frde.solver.fem.stage import Report, StageOutcome
 from frde.solver.fem.stepping.adaptive import _even_odd_predictor, extrapolate
 from frde.solver.fem.stepping.run import SolveRun
 from frde.solver.fem.system import StageSystem
+from frde.solver.fem.time_loading import DEFAULT_TIME_RTOL
 
 log = logging.getLogger("frde.time")
 
@@ -74,32 +88,67 @@ def _flat(snap) -> np.ndarray:
     return np.concatenate([v.ravel() for v in snap.values()]) if snap else np.zeros(0)
 
 
+def _share(mat) -> np.ndarray:
+    """The branches' shares mu_B / mu_0 of the initial shear modulus
+    mu_0 = 2 (c10 + c01) + sum mu_B of a material."""
+    mu0 = mat.shear_modulus + sum(mu for mu, _tau in mat.branches)
+    return np.array([mu / mu0 for mu, _tau in mat.branches])
+
+
 def _branch_weights(asm) -> np.ndarray:
     """Per entry of the flat history (``_flat`` order): the branch's share mu_B / mu_0 of
-    its region's initial shear modulus mu_0 = 2 (c10 + c01) + sum mu_B."""
+    its region's initial shear modulus (0 for the Cbar_n slot of the exponential update)."""
     out = []
     for b in asm.blocks:
         for name, H in b.history.items():
-            mat = asm.regions[name].material
-            mu0 = mat.shear_modulus + sum(mu for mu, _tau in mat.branches)
-            w = np.array([mu / mu0 for mu, _tau in mat.branches])
+            w = np.zeros(H.shape[2])
+            w[: len(asm.regions[name].material.branches)] = _share(asm.regions[name].material)
             out.append(np.broadcast_to(w[None, None, :, None, None], H.shape).ravel())
     return np.concatenate(out) if out else np.zeros(0)
 
 
-def _strain(asm, u) -> np.ndarray:
+def _strain(asm, u, owners: bool = False):
     """Cbar - I = J^-2/3 C - I at every quadrature point of the regions with branches, flat;
-    u the full state."""
+    u the full state. With ``owners``: (that, the region name of each chunk and its number
+    of entries)."""
     from frde.solver.material_terms import Kinematics
 
     disp, _ = asm.split(u)
-    out = []
+    out, own = [], []
     for b in asm.blocks:
         for name, _reg, _sl, els in b.chunks_at():
             if name in b.history:
                 k = Kinematics.of(b.deformation_gradient(disp, els), None)
                 out.append((k.C * k.expand(k.J ** (-2 / 3)) - np.eye(3)).ravel())
+                own.append((name, out[-1].size))
+    flat = np.concatenate(out) if out else np.zeros(0)
+    return (flat, own) if owners else flat
+
+
+def _interpolation_factor(asm, owners, dt: float) -> np.ndarray:
+    """Per entry of ``_strain``: max_B w_B g(dt/tau_B) / tau_B (1/s), the local error of the
+    exponential update per unit dt^3 |d2 Cbar/dt2| (``material_terms.interpolation_weight``)."""
+    from frde.solver.material_terms import interpolation_weight
+
+    out = []
+    for name, n in owners:
+        mat = asm.regions[name].material
+        taus = np.array([tau for _mu, tau in mat.branches])
+        f = float(np.max(_share(mat) * interpolation_weight(dt / taus) / taus, initial=0.0))
+        out.append(np.full(n, f))
     return np.concatenate(out) if out else np.zeros(0)
+
+
+def _update(asm) -> str:
+    """The branch update of the mesh: "exponential" when every region with branches uses it
+    (second order), else "shutov" (also without branches)."""
+    ups = {reg.material.branch_update for reg in asm.regions.values() if reg.material.branches}
+    return "exponential" if ups == {"exponential"} else "shutov"
+
+
+def _second_order(asm) -> bool:
+    """True when every region with branches uses the exponential (second-order) update."""
+    return _update(asm) == "exponential"
 
 
 class _PredictorChoice:
@@ -200,6 +249,8 @@ def step(system: StageSystem, q: np.ndarray, run: SolveRun) -> StageOutcome:
             msg = f"no equilibrium at t = {t0:.6g} s (0+) in stage {stage.name!r}"
             return StageOutcome("limit_point", msg, q, lam)
         lam = lam_start
+    if asm.has_history:  # dt = 0: the Cv stay, the exponential update's Cbar_n is this state's
+        asm.commit(system.state(q, lam))
     if reports and reports[0] <= 0.0:
         run.emit(_report(system, q, lam, t0, its, incs))
         its = incs = 0
@@ -210,7 +261,10 @@ def step(system: StageSystem, q: np.ndarray, run: SolveRun) -> StageOutcome:
     stops = sorted({*tl.times_s[1:], *reports})
     H = _flat(asm.history_snapshot())
     weights = _branch_weights(asm)
-    strain = _strain(asm, system.state(q, lam)) if len(H) else None
+    second = _second_order(asm)
+    rtol = tl.rtol if tl.rtol is not None else DEFAULT_TIME_RTOL[_update(asm)]
+    strain, owners = _strain(asm, system.state(q, lam), owners=True) if len(H) else (None, [])
+    strain_prev = None  # Cbar - I of the state before (the exponential update's estimate)
     s_max = 0.0 if strain is None else float(np.abs(strain).max(initial=0.0))
     rate_prev, dt_prev = None, None
     path: list[tuple[float, np.ndarray]] = [(0.0, q.copy())]
@@ -278,21 +332,34 @@ def step(system: StageSystem, q: np.ndarray, run: SolveRun) -> StageOutcome:
             ds = float(np.abs(strain_new - strain).max(initial=0.0))
             s_now = float(np.abs(strain_new).max(initial=0.0))
             ref = ds + CREEP_SHARE * max(s_now, STRAIN_FLOOR * s_max)
-            delta = dt_try**2 / (dt_try + dt_prev) * np.abs(rate - rate_prev)
-            num = float((weights * delta).max(initial=0.0))
+            if second and strain_prev is not None:
+                # the exponential update interpolates Cbar linearly over the step: its local
+                # error is the quadratic part's, dt^3 g(dt/tau) |c2| w_B / tau with c2 the
+                # second divided difference of Cbar over t_{n-1}, t_n, t_{n+1}
+                c2 = ((strain_new - strain) / dt_try - (strain - strain_prev) / dt_prev) / (
+                    dt_try + dt_prev
+                )
+                f = _interpolation_factor(asm, owners, dt_try)
+                num = float((f * np.abs(c2)).max(initial=0.0)) * dt_try**3
+                order = 3.0 - ds / ref if ref > 0.0 else 3.0
+            elif second:  # the step after a start or a breakpoint: no estimate
+                num = 0.0
+            else:
+                delta = dt_try**2 / (dt_try + dt_prev) * np.abs(rate - rate_prev)
+                num = float((weights * delta).max(initial=0.0))
+                order = 2.0 - ds / ref if ref > 0.0 else 2.0
             err = num / ref if ref > 0.0 else (np.inf if num > 0.0 else 0.0)
-            order = 2.0 - ds / ref if ref > 0.0 else 2.0
-        if tl.fixed_step_s is None and err > tl.rtol and dt_try > 4 * min_dt:
+        if tl.fixed_step_s is None and err > rtol and dt_try > 4 * min_dt:
             ctx.counts["time_steps_rejected"] = ctx.counts.get("time_steps_rejected", 0) + 1
             asm.dt_s = 0.0
-            dt = dt_try * max(0.2, SAFETY * (tl.rtol / err) ** (1.0 / order))
+            dt = dt_try * max(0.2, SAFETY * (rtol / err) ** (1.0 / order))
             continue
         asm.restore_history(snap)
         asm.dt_s = 0.0
         ctx.counts["time_steps"] = ctx.counts.get("time_steps", 0) + 1
         H, rate_prev, dt_prev = H_new, rate, dt_try
         if len(H):
-            strain = strain_new
+            strain_prev, strain = strain, strain_new
             s_max = max(s_max, float(np.abs(strain).max(initial=0.0)))
         q, lam, t = res.q, lam_try, t_try
         path = [*path[-(n_path - 1) :], (t, q.copy())]
@@ -301,11 +368,11 @@ def step(system: StageSystem, q: np.ndarray, run: SolveRun) -> StageOutcome:
                   err, res.iterations)  # fmt: skip
         if tl.fixed_step_s is None:  # the error-optimal size, at most doubled
             base = max(dt, dt_try)  # a step cut short by a stop grows from the planned one
-            shrink = SAFETY * (tl.rtol / err) ** (1.0 / order) if err > 0.0 else np.inf
+            shrink = SAFETY * (rtol / err) ** (1.0 / order) if err > 0.0 else np.inf
             dt_opt = dt_try * max(shrink, 0.2)
             dt = float(min(dt_opt, GROW_MAX * base))
         if t in tl.times_s:  # a breakpoint: the rate may jump, restart the estimate
-            rate_prev = None
+            rate_prev = strain_prev = None
         if reports and abs(t - reports[0]) <= 1e-9 * max(reports[0], 1e-300):
             run.emit(_report(system, q, lam, t0 + t, its, incs))
             its = incs = 0
