@@ -195,6 +195,12 @@ def test_predictor_choice_takes_the_cheapest_order_and_reprobes():
     for _ in range(10):  # the cubic becomes expensive: the cheapest other one takes over
         choice.record(4, 5.0)
     assert choice.points(4) == 3
+    # with points since the last breakpoint the creep-variable ones join (tried first)
+    assert choice.points(4, 4) == ("log", 3)
+    choice.record(("log", 3), 1.0)
+    assert choice.points(4, 4) == ("log", 4)
+    choice.record(("log", 4), 4.0)
+    assert choice.points(4, 4) == ("log", 3) and choice.points(4, 2) == 3
 
 
 def test_fe_film_is_the_material_point_of_the_same_update():

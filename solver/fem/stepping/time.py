@@ -35,9 +35,13 @@ halves instead). Without branches err = 0: the steps are the report intervals (t
 nothing).
 
 The predictor extrapolates the converged path in time with 2, 3 or 4 points (linear to
-cubic); the order is picked by the Newton work it has cost so far (``_PredictorChoice``): a
-bending structure converges in fewer tangents from a cubic predictor, a near-incompressible
-film (whose force scale is its first residual) from a linear one.
+cubic), or with 3 or 4 points in the creep variable log(t - t_b + tau_min) (t_b the last
+breakpoint, tau_min the shortest relaxation time: a creep through relaxation times spread
+over decades is close to linear in log time; on the B3a-size bilayer the cubic in it misses
+the step's increment by 0.5 % where the cubic in t misses it by 3 %); the one used is picked
+by the Newton work it has cost so far (``_PredictorChoice``): a bending structure converges
+in fewer tangents from a cubic predictor, a near-incompressible film (whose force scale is
+its first residual) from a linear one.
 
 A step whose Newton solve fails is cut (``NewtonOptions.cut``); when dt falls below
 ``min_increment`` of the stage's duration the stage ends with status ``limit_point`` at that
@@ -67,6 +71,10 @@ GROW_MAX = 2.0
 SAFETY = 0.9
 TIME_PREDICTOR_POINTS = (2, 3, 4)
 """Converged states (t, q) the predictor may extrapolate in time (2: linear ... 4: cubic)."""
+LOG_PREDICTOR_POINTS = (3, 4)
+"""Points the predictor in the creep variable s = log(t - t_b + tau_min) may extrapolate in
+(t_b the last breakpoint of the waveform, tau_min the shortest relaxation time): a creep
+through a spectrum of relaxation times is close to linear in log time."""
 PREDICTOR_REPROBE = 25
 """Every this many steps an order other than the cheapest is tried again."""
 FIRST_STEP_OF_TAU = 0.02
@@ -152,16 +160,20 @@ def _second_order(asm) -> bool:
 
 
 class _PredictorChoice:
-    """The extrapolation order in time (points of ``TIME_PREDICTOR_POINTS``) that has cost
-    the least Newton work per step (tangents + residuals / 4, an exponential average); an
-    untried order is tried first, and another one every ``PREDICTOR_REPROBE`` steps."""
+    """The predictor (an extrapolation order in time, points of ``TIME_PREDICTOR_POINTS``,
+    or one in the creep variable, ``("log", points)``) that has cost the least Newton work
+    per step (tangents + residuals / 4, an exponential average); an untried one is tried
+    first, and another one every ``PREDICTOR_REPROBE`` steps."""
 
     def __init__(self) -> None:
-        self.cost: dict[int, float] = {}
+        self.cost: dict = {}
         self.steps = 0
 
-    def points(self, available: int) -> int:
-        orders = [p for p in TIME_PREDICTOR_POINTS if p <= available]
+    def points(self, available: int, available_log: int = 0):
+        """The predictor to use with ``available`` path points (``available_log`` of them
+        since the last breakpoint)."""
+        orders: list = [p for p in TIME_PREDICTOR_POINTS if p <= available]
+        orders += [("log", p) for p in LOG_PREDICTOR_POINTS if p <= available_log]
         untried = [p for p in orders if p not in self.cost]
         if untried:
             return untried[0]
@@ -172,7 +184,7 @@ class _PredictorChoice:
             return others[(self.steps // PREDICTOR_REPROBE) % len(others)]
         return best
 
-    def record(self, points: int, work: float) -> None:
+    def record(self, points, work: float) -> None:
         c = self.cost.get(points)
         self.cost[points] = work if c is None else 0.7 * c + 0.3 * work
 
@@ -269,7 +281,8 @@ def step(system: StageSystem, q: np.ndarray, run: SolveRun) -> StageOutcome:
     rate_prev, dt_prev = None, None
     path: list[tuple[float, np.ndarray]] = [(0.0, q.copy())]
     choice = _PredictorChoice()
-    n_path = max(TIME_PREDICTOR_POINTS)
+    n_path = max(*TIME_PREDICTOR_POINTS, *LOG_PREDICTOR_POINTS)
+    t_b, tau_min = 0.0, (min(taus) if taus else 1.0)  # the last breakpoint, for the log
     t = 0.0
     while t < T * (1 - 1e-12) and reports:
         run.substeps += 1
@@ -292,8 +305,12 @@ def step(system: StageSystem, q: np.ndarray, run: SolveRun) -> StageOutcome:
         if system.moving:  # prescribed values move: the linear Dirichlet predictor
             q_pred = system.dirichlet_predictor(q, lam, lam_try)
         elif len(path) > 1:  # extrapolation of the converged path in time
-            points = choice.points(len(path))
-            q_pred = extrapolate(path[-points:], t_try)
+            since = [(np.log(ti - t_b + tau_min), qi) for ti, qi in path if ti >= t_b]
+            points = choice.points(len(path), len(since) if taus else 0)
+            if isinstance(points, tuple):  # in the creep variable
+                q_pred = extrapolate(since[-points[1] :], np.log(t_try - t_b + tau_min))
+            else:
+                q_pred = extrapolate(path[-points:], t_try)
         else:
             q_pred = q
         work0 = ctx.counts["tangent_assemblies"] + ctx.counts["residual_assemblies"] / 4
@@ -373,6 +390,7 @@ def step(system: StageSystem, q: np.ndarray, run: SolveRun) -> StageOutcome:
             dt = float(min(dt_opt, GROW_MAX * base))
         if t in tl.times_s:  # a breakpoint: the rate may jump, restart the estimate
             rate_prev = strain_prev = None
+            t_b = t
         if reports and abs(t - reports[0]) <= 1e-9 * max(reports[0], 1e-300):
             run.emit(_report(system, q, lam, t0 + t, its, incs))
             its = incs = 0
