@@ -1,9 +1,11 @@
 """Viscoelastic cost benchmark (not a test): the B3a bilayer (free tip, 4 kV, no fibres, the
 default mesh) elastic, and with three Maxwell branches in both layers over 100 s (a 1 s
-ramp, then held; 30 reports spaced logarithmically), at the default ``time_rtol`` and a loose
-one. Each run in its own process (wall time of the solve, work counts, the tip deflection).
+ramp, then held; 30 reports spaced logarithmically), with the default (exponential, second
+order) branch update at its default ``time_rtol`` and a loose one, and with the issue's
+first-order Shutov update at its default. Each run in its own process (wall and CPU time of
+the solve, work counts, the tip deflection).
 
-    python benchmarks/visco_speed.py [--runs elastic,elastic30,visco,visco_loose]
+    python benchmarks/visco_speed.py [--runs elastic,elastic30,visco,visco_loose,visco_shutov]
 
 Branches: the relaxation times of the vhb4910 preset (0.6074, 6.56, 61.25 s) with moduli
 of the order of the silicone's network (0.05, 0.05, 0.02 MPa).
@@ -35,6 +37,9 @@ def case(kind: str) -> dict:
         c["loading"].update(ramp_s=1.0, hold_s=99.0, increments=30, report_spacing="log")
         if kind == "visco_loose":
             c["solver"] = {"time_rtol": 1e-2}
+        if kind == "visco_shutov":
+            for m in ("active", "passive"):
+                c[m]["branch_update"] = "shutov"
     return c
 
 
@@ -43,14 +48,15 @@ def run_one(kind: str) -> dict:
 
     from frde.solver.run import solve_case
 
-    t = time.perf_counter()
+    t, cpu = time.perf_counter(), time.process_time()
     res = solve_case(case(kind))
-    wall = time.perf_counter() - t
+    wall, cpu = time.perf_counter() - t, time.process_time() - cpu
     last = res["steps"][-1]
     return {
         "run": kind,
         "status": res["status"],
         "wall_s": round(wall, 2),
+        "cpu_s": round(cpu, 2),
         "steps": len(res["steps"]),
         "work": res["provenance"]["work"],
         "tip_uz_mm": last["tip_uz_mm"],
@@ -60,7 +66,7 @@ def run_one(kind: str) -> dict:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--runs", default="elastic,elastic30,visco,visco_loose")
+    ap.add_argument("--runs", default="elastic,elastic30,visco,visco_loose,visco_shutov")
     ap.add_argument("--one", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.one:

@@ -391,6 +391,7 @@ def step(system: StageSystem, q: np.ndarray, run: SolveRun) -> StageOutcome:
         if t in tl.times_s:  # a breakpoint: the rate may jump, restart the estimate
             rate_prev = strain_prev = None
             t_b = t
+            path = path[-1:]  # and the extrapolation: the path's slope jumps there too
         if reports and abs(t - reports[0]) <= 1e-9 * max(reports[0], 1e-300):
             run.emit(_report(system, q, lam, t0 + t, its, incs))
             its = incs = 0
