@@ -371,8 +371,8 @@ def test_mesh_case_reactions_carry_inertia_momentum_balance(tmp_path):
 def test_maxwell_branches_damp_and_relax_to_the_long_time_answer():
     """Both layers with a Maxwell branch (tau = 0.3 T1; no Rayleigh damping): the history is
     committed per time step, the branches damp the step response and, at 10 T1 >> tau, the
-    tip is the relaxed elastic answer (branches = []) within 1 % (0.36 % measured: what is
-    left is a slowly decaying oscillation about it)."""
+    tip is the relaxed elastic answer (branches = []) within 1 % (0.008 % measured with the
+    default exponential branch update, 0.36 % with the first-order shutov one)."""
     f1 = _first_frequency_Hz(_bilayer(1000.0))
     branches = [{"mu_MPa": 0.1, "tau_s": 0.3 / f1}]
     relaxed = solve_case(_bilayer(1000.0))["steps"][-1]["tip_uz_mm"]

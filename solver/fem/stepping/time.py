@@ -20,8 +20,9 @@ under a held load (creep, relaxation) the term in s does.
   a Cbar linear in time over the step in the small-strain limit: its error is that of the
   linear interpolation of Cbar, delta = dt^3 g(dt/tau_B) |c2| / tau_B, with c2 the second
   divided difference of Cbar over t_{n-1}, t_n, t_{n+1} and g of
-  ``material_terms.interpolation_weight`` (1/6 for dt << tau, ~ (tau/dt)^2 beyond: a branch
-  that relaxes within the step no longer limits it); the order of err in dt is
+  ``material_terms.interpolation_weight`` (1/6 for dt << tau, ~ (tau/dt)^2 beyond, where
+  delta grows only like dt tau: a branch that relaxes within the step hardly limits it); the
+  order of err in dt is
   p = 3 - ds/(ds + CREEP_SHARE s).
 - The first-order Shutov-Landgraf-Ihlemann update has the local error dt^2/2 |d2Cv/dt2|,
   estimated from this step's and the previous step's rates of Cv,
