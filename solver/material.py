@@ -291,15 +291,17 @@ class FiberDE:
         tangent: bool = True,
         history: np.ndarray | None = None,
         dt_s: float = 0.0,
+        J: np.ndarray | None = None,
     ):
         """S (..., 3, 3) and 2 dS/dC (..., 3, 3, 3, 3) in one pass (None when tangent=False).
 
         With ``history`` (the committed H_n, (..., history_slots, 3, 3): the branches' Cv_n
         and, exponential update, Cbar_n) and the time step ``dt_s`` (s, >= 0; 0 = an
         instantaneous step): (S, 2 dS/dC, H_{n+1}), the algorithmic stress of the updated
-        branches and its consistent tangent at fixed H_n.
+        branches and its consistent tangent at fixed H_n. ``J``: ``np.linalg.det(F)`` when
+        the caller has it (the assembly, which checks it).
         """
-        k = Kinematics.of(F, E)
+        k = Kinematics.of(F, E, J)
         if history is None:
             return self._stress_and_tangent(k, tangent)
         return self._stress_and_tangent(k, tangent, history, dt_s)

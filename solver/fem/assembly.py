@@ -30,8 +30,8 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 import numpy as np
-import scipy.sparse as sp
 from frde.solver.fem.elements import element_for
+from frde.solver.fem.linear import Csr
 from frde.solver.fem.mesh import Mesh
 from frde.solver.fiber_layout import mean_angle
 from frde.solver.material import FiberDE
@@ -282,14 +282,14 @@ class Assembler:
             self.restore_history(self.updated_history(u))
         self._dt_s = 0.0
 
-    def _law(self, b: CellBlock, name: str, reg: MaterialRegion, sl, F, E, tangent: bool):
+    def _law(self, b: CellBlock, name: str, reg: MaterialRegion, sl, F, E, tangent: bool, J=None):
         """S, 2 dS/dC of a chunk: the algorithmic ones (from the committed history and dt_s)
-        where the region has branches, else the elastic law's own."""
+        where the region has branches, else the elastic law's own (``J``: det F if known)."""
         law = b.law(name, reg, sl)
         H = b.chunk_history(name, sl)
         if H is None:
-            return law.pk2_and_tangent(F, E, tangent=tangent)
-        S, CC, _ = law.pk2_and_tangent(F, E, tangent=tangent, history=H, dt_s=self._dt_s)
+            return law.pk2_and_tangent(F, E, tangent=tangent, J=J)
+        S, CC, _ = law.pk2_and_tangent(F, E, tangent=tangent, history=H, dt_s=self._dt_s, J=J)
         return S, CC
 
     def volume_mm3(self) -> float:
@@ -362,9 +362,9 @@ class Assembler:
         Re = np.empty((ne, nn, 3)) if forces else None
         Ke = np.empty((ne, 3 * nn, 3 * nn)) if tangent else None
         for name, reg, sl, els in b.chunks_at():
-            F = self._checked_F(b, u, els)
+            F, J = self._checked_F(b, u, els, with_J=True)
             E = reg.field_V_per_mm * field_scale
-            S, CC = self._law(b, name, reg, sl, F, E, tangent)
+            S, CC = self._law(b, name, reg, sl, F, E, tangent, J)
             G = b.G[els]
             if forces:
                 Re[els] = self._element_forces(F, S, G)
@@ -373,12 +373,14 @@ class Assembler:
         return (Re.reshape(ne, -1) if forces else None), Ke
 
     @staticmethod
-    def _checked_F(b: CellBlock, u: np.ndarray, els: np.ndarray) -> np.ndarray:
+    def _checked_F(b: CellBlock, u: np.ndarray, els: np.ndarray, with_J: bool = False):
+        """F at the quadrature points of ``els`` (and its det, ``with_J``); raises
+        NonPositiveJacobian if any det F <= 0."""
         F = b.deformation_gradient(u, els)
         J = np.linalg.det(F)
         if not (J > 0).all():
             raise NonPositiveJacobian(f"det F = {J.min():.3g} <= 0")
-        return F
+        return (F, J) if with_J else F
 
     @staticmethod
     def _element_forces(F, S, G) -> np.ndarray:
@@ -563,19 +565,25 @@ class SparsePattern:
         )
         self._upper_entries = None  # (positions per block, inverse): made at the first use
 
-    def matrix(self, Ke: list[np.ndarray], upper: bool = False) -> sp.csr_matrix:
-        """The assembled (n, n) CSR matrix of the blocks' element matrices Ke (one
-        (ne, m, m) array per cell block), or only its upper triangle (``upper``)."""
+    def csr(self, Ke: list[np.ndarray], upper: bool = False) -> Csr:
+        """The assembled (n, n) matrix of the blocks' element matrices Ke (one (ne, m, m)
+        array per cell block) as CSR arrays (sorted columns; the index arrays are this
+        pattern's own, shared by every matrix of it), or only its upper triangle (``upper``)."""
         if upper:  # only the element entries that land in the upper triangle: half the work
             pos, inv = self._upper()
             entries = np.concatenate([K.reshape(-1)[p] for K, p in zip(Ke, pos, strict=True)])
             data = np.bincount(inv, entries, minlength=len(self.upper_indices))
-            return sp.csr_matrix(
-                (data, self.upper_indices, self.upper_indptr), shape=(self.n, self.n)
-            )
+            return Csr(data, self.upper_indices, self.upper_indptr, (self.n, self.n))
         entries = np.concatenate([K.reshape(-1)[v] for K, v in zip(Ke, self.valid, strict=True)])
         data = np.bincount(self.inverse, entries, minlength=self.nnz)
-        return sp.csr_matrix((data, self.indices, self.indptr), shape=(self.n, self.n))
+        return Csr(data, self.indices, self.indptr, (self.n, self.n))
+
+    def matrix(self, Ke: list[np.ndarray], upper: bool = False):
+        """``csr(Ke, upper)`` as a SciPy CSR matrix (scipy.sparse.csr_matrix)."""
+        import scipy.sparse as sp  # (~0.1 s of start-up: not on the solve path with PARDISO)
+
+        data, indices, indptr, shape = self.csr(Ke, upper)
+        return sp.csr_matrix((data, indices, indptr), shape=shape)
 
     def _upper(self):
         """Per block, the flat positions of the element entries whose global entry is in the
