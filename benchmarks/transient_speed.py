@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import time
 
 
@@ -57,11 +58,11 @@ def main() -> None:
     modes = case(0.0, 0, args.coarse, None, args.fibres)
     modes.update(modes={"count": 1}, loading={"voltage_V": 0.0, "increments": 1})
     f1 = solve_case(modes)["steps"][-1]["frequency_1_Hz"]
-    t = time.perf_counter()
+    t, cpu = time.perf_counter(), time.process_time()
     res = solve_case(
         case(args.voltage, args.periods, args.coarse, f1, args.fibres, args.rho_inf, args.drive)
     )
-    wall = time.perf_counter() - t
+    wall, cpu = time.perf_counter() - t, time.process_time() - cpu
     prov = res["provenance"]
     dyn = prov["dynamics"]["voltage"]
     print(json.dumps({
@@ -74,6 +75,8 @@ def main() -> None:
         "f1_Hz": round(f1, 5),
         "periods": args.periods,
         "wall_s": round(wall, 2),
+        "cpu_s": round(cpu, 2),
+        "load_average_1min": round(os.getloadavg()[0], 2),
         "steps": dyn["steps"],
         "steps_failed": dyn["steps_failed"],
         "time_step_s": dyn["time_step_s"],
