@@ -17,6 +17,7 @@ import ctypes
 import functools
 import importlib.util
 import os
+import weakref
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -130,6 +131,27 @@ def _mkl_threads_local(libmkl, n: int) -> int:
     return int(fn(n))
 
 
+def _release(lib: ctypes.CDLL, pt: np.ndarray, iparm: np.ndarray, mtype: int) -> None:
+    """PARDISO's phase -1 on the handle ``pt`` (64,) int64: all of its memory in MKL released
+    (MKL zeroes ``pt``); nothing for a handle never analysed (``pt`` all zero)."""
+    if not pt.any():
+        return
+    i32, p_i32 = ctypes.c_int32, ctypes.POINTER(ctypes.c_int32)
+    one, none = np.ones(1, dtype=np.int32), np.zeros(1)
+    err = i32(0)
+    lib.pardiso(
+        pt.ctypes.data_as(ctypes.POINTER(ctypes.c_int64)),
+        ctypes.byref(i32(1)), ctypes.byref(i32(1)), ctypes.byref(i32(mtype)),
+        ctypes.byref(i32(-1)), ctypes.byref(i32(0)),
+        none.ctypes.data, one.ctypes.data_as(p_i32), one.ctypes.data_as(p_i32),
+        one.ctypes.data_as(p_i32), ctypes.byref(i32(1)),
+        iparm.ctypes.data_as(p_i32), ctypes.byref(i32(0)),
+        none.ctypes.data, none.ctypes.data, ctypes.byref(err),
+    )  # fmt: skip
+    if err.value != 0:
+        raise PardisoError(err.value)
+
+
 class _PardisoHandle:
     """One MKL PARDISO handle (its ``pt`` and ``iparm``) for real matrices of type ``mtype``
     in CSR (one-based arrays, as pypardiso passed them: its settings and its numbers)."""
@@ -140,6 +162,11 @@ class _PardisoHandle:
         self.pt = np.zeros(64, dtype=np.int64)
         self.iparm = np.zeros(64, dtype=np.int32)
         self.perm = np.zeros(0, dtype=np.int32)
+        # MKL's memory of the handle (its factor: megabytes) is released with the handle, not
+        # only by an explicit free(): a solver per solve (a study's cases in one worker) would
+        # otherwise keep every factor it ever made; not at exit (the process frees it all)
+        self._finalizer = weakref.finalize(self, _release, self.lib, self.pt, self.iparm, mtype)
+        self._finalizer.atexit = False
 
     def call(self, phase: int, n: int, a: np.ndarray, ia: np.ndarray, ja: np.ndarray, b):
         """PARDISO's ``phase`` on the (n, n) matrix of one-based int32 ``ia``, ``ja`` and
@@ -161,9 +188,9 @@ class _PardisoHandle:
         return x
 
     def free(self) -> None:
-        """Release all of the handle's memory in MKL (phase -1)."""
-        one = np.ones(1, dtype=np.int32)
-        self.call(-1, 0, np.zeros(0), one, np.zeros(0, dtype=np.int32), np.zeros(0))
+        """Release all of the handle's memory in MKL (phase -1) now; the handle is not to be
+        used after it."""
+        self._finalizer()
 
 
 class _PardisoSymmetric:

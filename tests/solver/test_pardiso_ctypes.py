@@ -1,0 +1,52 @@
+"""frde's own ctypes call of MKL PARDISO (solver.fem.linear): the handles' memory in MKL, the
+right-hand sides and the index range it takes, against SciPy's solve and MKL's own counters."""
+
+import ctypes
+import gc
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+pytest.importorskip("pypardiso")
+linear = pytest.importorskip("frde.solver.fem.linear")
+if "pardiso" not in linear.available():
+    pytest.skip("MKL does not load here", allow_module_level=True)
+
+
+def _laplacian(m: int) -> sp.csr_matrix:
+    """The 7-point finite-difference Laplacian on an m^3 grid: SPD, (m^3, m^3)."""
+    T = sp.diags([-1.0, 2.0, -1.0], [-1, 0, 1], shape=(m, m))
+    eye = sp.eye(m)
+    return (
+        sp.kron(sp.kron(T, eye), eye)
+        + sp.kron(sp.kron(eye, T), eye)
+        + sp.kron(eye, sp.kron(eye, T))
+    ).tocsr()
+
+
+def _mkl_bytes() -> int:
+    """Bytes MKL's memory manager holds now (MKL_Mem_Stat), PARDISO's factors among them."""
+    fn = linear._libmkl().MKL_Mem_Stat
+    fn.restype, fn.argtypes = ctypes.c_int64, [ctypes.POINTER(ctypes.c_int)]
+    return int(fn(ctypes.byref(ctypes.c_int(0))))
+
+
+def test_dropped_pardiso_solvers_release_their_factors():
+    """A solver per solve (a study's cases in one worker process): each one dropped gives its
+    factor back to MKL, so MKL's memory does not grow with the number of solves."""
+    A = _laplacian(8)
+    U = sp.triu(A, format="csr")
+    b = np.ones(A.shape[0])
+
+    def one_solve():
+        _, factor = linear.make_linear_solver("pardiso")
+        factor(U.copy())(b)
+
+    one_solve()
+    gc.collect()
+    before = _mkl_bytes()
+    for _ in range(4):
+        one_solve()
+    gc.collect()
+    assert _mkl_bytes() <= before
