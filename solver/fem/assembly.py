@@ -31,7 +31,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 from frde.solver.fem.elements import element_for
-from frde.solver.fem.linear import Csr
+from frde.solver.fem.linear import Csr, index32
 from frde.solver.fem.mesh import Mesh
 from frde.solver.fiber_layout import mean_angle
 from frde.solver.material import FiberDE
@@ -554,15 +554,13 @@ class SparsePattern:
         self.inverse = inv
         self.indices = (uniq % n_red).astype(np.int32)
         row_of = uniq // n_red
-        self.indptr = np.searchsorted(row_of, np.arange(n_red + 1)).astype(np.int32)
+        self.indptr = index32(np.searchsorted(row_of, np.arange(n_red + 1)))
         self.n = n_red
         self.nnz = len(uniq)
         # the upper triangle (col >= row) of the same CSR, for symmetric solvers
         self.upper = self.indices >= row_of
         self.upper_indices = self.indices[self.upper]
-        self.upper_indptr = np.searchsorted(row_of[self.upper], np.arange(n_red + 1)).astype(
-            np.int32
-        )
+        self.upper_indptr = index32(np.searchsorted(row_of[self.upper], np.arange(n_red + 1)))
         self._upper_entries = None  # (positions per block, inverse): made at the first use
 
     def csr(self, Ke: list[np.ndarray], upper: bool = False) -> Csr:

@@ -41,6 +41,23 @@ Factor = Callable[[Any], Callable[[np.ndarray], np.ndarray]]
 """factor(A) -> solve(b); A a ``Csr`` or a SciPy sparse matrix."""
 
 
+INDEX32_MAX = int(np.iinfo(np.int32).max) - 1
+"""The largest index (and entry count) frde's int32 CSR arrays and MKL PARDISO's 32-bit
+interface take (its one-based row starts end at nnz + 1): 2^31 - 2."""
+
+
+def index32(a: np.ndarray, what: str = "entries") -> np.ndarray:
+    """The index array ``a`` (CSR row starts or columns) as int32; ValueError where a value
+    does not fit (a cast would wrap it silently: another matrix, or a crash in MKL)."""
+    a = np.asarray(a)
+    if a.size and not 0 <= int(a.min()) <= int(a.max()) <= INDEX32_MAX:
+        raise ValueError(
+            f"the sparse matrix has {int(a.max())} {what}: frde's CSR arrays (and MKL "
+            f"PARDISO's 32-bit interface) take int32 indices, at most {INDEX32_MAX}"
+        )
+    return a.astype(np.int32, copy=False)
+
+
 def to_scipy(A):
     """A SciPy CSR matrix of ``A`` (a ``Csr``, or a SciPy sparse matrix: returned as it is)."""
     if isinstance(A, Csr):
@@ -274,8 +291,8 @@ class _PardisoSymmetric:
             if not isinstance(U, Csr):  # a SciPy matrix's may change with it
                 self.pattern = (U.indptr.copy(), U.indices.copy())
             self._one_based = (
-                U.indptr.astype(np.int32) + np.int32(1),
-                U.indices.astype(np.int32) + np.int32(1),
+                index32(U.indptr, "entries") + np.int32(1),
+                index32(U.indices, "columns") + np.int32(1),
             )
             self._call(11, U, dummy)
         self._call(22, U, dummy)

@@ -50,3 +50,16 @@ def test_dropped_pardiso_solvers_release_their_factors():
         one_solve()
     gc.collect()
     assert _mkl_bytes() <= before
+
+
+def test_more_entries_than_int32_takes_is_a_clear_error_not_a_wrap():
+    """A matrix past 2^31 - 2 entries (SciPy's int64 row starts) is refused with a message,
+    not cast to int32, which wraps 2^32 + 2 to 2 and let PARDISO solve another matrix."""
+    big = linear.Csr(np.ones(2), np.array([0, 1]), np.array([0, 1, 2**32 + 2]), (2, 2))
+    _, factor = linear.make_linear_solver("pardiso")
+    with pytest.raises(ValueError, match="int32 indices"):
+        factor(big)
+    with pytest.raises(ValueError, match="int32 indices"):
+        linear.index32(np.array([0, linear.INDEX32_MAX + 1]))
+    ok = linear.index32(np.array([0, linear.INDEX32_MAX]))
+    assert ok.dtype == np.int32 and ok[-1] == 2**31 - 2
