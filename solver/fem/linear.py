@@ -311,8 +311,16 @@ class _PardisoSymmetric:
             self._factorize(U)
 
         def solve(b: np.ndarray) -> np.ndarray:
-            x = self._call(33, U, np.asfortranarray(b.reshape(-1, 1), dtype=np.float64))
-            return x[:, 0]
+            """x of U x = b: b (n,) or (n, nrhs), x of b's shape (as SuperLU's solve)."""
+            b = np.asarray(b)
+            if b.ndim == 1:
+                x = self._call(33, U, np.asfortranarray(b.reshape(-1, 1), dtype=np.float64))
+                return x[:, 0]
+            if b.ndim != 2 or b.shape[0] != U.shape[0]:
+                raise ValueError(
+                    f"b must be ({U.shape[0]},) or ({U.shape[0]}, nrhs), not {b.shape}"
+                )
+            return self._call(33, U, np.asfortranarray(b, dtype=np.float64))  # nrhs columns
 
         return solve
 

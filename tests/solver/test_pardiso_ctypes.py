@@ -63,3 +63,29 @@ def test_more_entries_than_int32_takes_is_a_clear_error_not_a_wrap():
         linear.index32(np.array([0, linear.INDEX32_MAX + 1]))
     ok = linear.index32(np.array([0, linear.INDEX32_MAX]))
     assert ok.dtype == np.int32 and ok[-1] == 2**31 - 2
+
+
+@pytest.mark.parametrize("indefinite", [False, True])
+def test_several_right_hand_sides_match_scipy(indefinite):
+    """solve(B) of an (n, 2) B (as SuperLU's solve takes it) solves each column, against
+    SciPy's spsolve, for the Cholesky and the LDL^T handle; a 1-D b as before."""
+    import scipy.sparse.linalg as spla
+
+    A = _laplacian(6)
+    n = A.shape[0]
+    if indefinite:  # two negative eigenvalues
+        A = (A - sp.diags(np.r_[10.0, 10.0, np.zeros(n - 2)])).tocsr()
+    rng = np.random.default_rng(7)
+    B = rng.standard_normal((n, 2))
+    X = spla.spsolve(A.tocsc(), B)
+    _, factor = linear.make_linear_solver("pardiso", indefinite=indefinite)
+    solve = factor(sp.triu(A, format="csr"))
+    got = solve(B)
+    assert got.shape == (n, 2)
+    for k in range(2):
+        assert np.linalg.norm(got[:, k] - X[:, k]) <= 1e-10 * np.linalg.norm(X[:, k])
+        x1 = solve(B[:, k])
+        assert x1.shape == (n,)
+        assert np.linalg.norm(x1 - X[:, k]) <= 1e-10 * np.linalg.norm(X[:, k])
+    with pytest.raises(ValueError):
+        solve(np.ones((n + 1, 2)))
