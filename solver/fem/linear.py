@@ -103,13 +103,37 @@ def _mkl_rt_path() -> str | None:
     return None
 
 
+PARDISO_ERRORS = {
+    -1: "input inconsistent",
+    -2: "not enough memory",
+    -3: "reordering problem",
+    -4: "zero pivot (under Cholesky: the matrix is not positive definite)",
+    -5: "unclassified internal error",
+    -6: "reordering failed",
+    -7: "diagonal matrix is singular",
+    -8: "32-bit integer overflow (the factor is too large for the 32-bit interface)",
+    -9: "not enough memory for the out-of-core mode",
+    -10: "error opening the out-of-core files",
+    -11: "read/write error with the out-of-core files",
+    -12: "pardiso_64 called from the 32-bit library",
+    -13: "interrupted by mkl_progress",
+    -15: "internal error (switch matching off)",
+}
+"""MKL PARDISO's error numbers and their meaning (MKL's reference for ``pardiso``)."""
+
+_PHASES = {11: "analysis", 22: "factorization", 33: "solve", -1: "release"}
+
+
 class PardisoError(RuntimeError):
     """MKL PARDISO returned an error (``code``: its error number, e.g. -4 for a zero pivot,
-    a matrix that is not positive definite under Cholesky)."""
+    a matrix that is not positive definite under Cholesky; ``phase``: the phase it failed in,
+    None if not known)."""
 
-    def __init__(self, code: int):
-        self.code = int(code)
-        super().__init__(f"PARDISO failed with error {self.code}")
+    def __init__(self, code: int, phase: int | None = None):
+        self.code, self.phase = int(code), phase
+        what = PARDISO_ERRORS.get(self.code, "unknown error")
+        where = "" if phase is None else f" in its {_PHASES.get(phase, f'phase {phase}')}"
+        super().__init__(f"MKL PARDISO failed{where} with error {self.code}: {what}")
 
 
 @functools.cache
@@ -166,7 +190,7 @@ def _release(lib: ctypes.CDLL, pt: np.ndarray, iparm: np.ndarray, mtype: int) ->
         none.ctypes.data, none.ctypes.data, ctypes.byref(err),
     )  # fmt: skip
     if err.value != 0:
-        raise PardisoError(err.value)
+        raise PardisoError(err.value, -1)
 
 
 class _PardisoHandle:
@@ -201,7 +225,7 @@ class _PardisoHandle:
             b.ctypes.data, x.ctypes.data, ctypes.byref(err),
         )  # fmt: skip
         if err.value != 0:
-            raise PardisoError(err.value)
+            raise PardisoError(err.value, phase)
         return x
 
     def free(self) -> None:

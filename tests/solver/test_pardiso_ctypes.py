@@ -89,3 +89,27 @@ def test_several_right_hand_sides_match_scipy(indefinite):
         assert np.linalg.norm(x1 - X[:, k]) <= 1e-10 * np.linalg.norm(X[:, k])
     with pytest.raises(ValueError):
         solve(np.ones((n + 1, 2)))
+
+
+def test_a_pardiso_error_says_what_failed():
+    """PARDISO's error number comes with its meaning and the phase: a Cholesky handle forced
+    onto an indefinite matrix fails in the factorization with -4, a zero pivot."""
+    A = (_laplacian(4) - 20.0 * sp.eye(64)).tocsr()  # negative definite
+    U = sp.triu(A, format="csr")
+    handle = linear._PardisoSymmetric()  # the type's own fallback is skipped below
+    handle._one_based = (U.indptr + np.int32(1), U.indices + np.int32(1))
+    handle._call(11, U, np.zeros((64, 1)))
+    with pytest.raises(linear.PardisoError) as info:
+        handle._call(22, U, np.zeros((64, 1)))
+    assert info.value.code == -4 and info.value.phase == 22
+    assert str(info.value) == (
+        "MKL PARDISO failed in its factorization with error -4: zero pivot (under Cholesky: "
+        "the matrix is not positive definite)"
+    )
+    assert "not enough memory" in str(linear.PardisoError(-2))
+    x = handle(U)(np.ones(64))  # and the fallback to LDL^T still takes it
+    assert handle.mtype == -2
+    import scipy.sparse.linalg as spla
+
+    ref = spla.spsolve(A.tocsc(), np.ones(64))
+    assert np.linalg.norm(x - ref) <= 1e-10 * np.linalg.norm(ref)
