@@ -292,9 +292,12 @@ class _PardisoSymmetric:
     def _checked(U):
         """U's (indptr, indices, data) for PARDISO: square, float64, sorted columns (a SciPy
         matrix is sorted in place), no empty row (PARDISO would crash on it: the matrix is
-        singular)."""
+        singular), contiguous entries (PARDISO reads them as they lie in memory: a strided
+        view's are copied, U with them)."""
         if U.shape[0] != U.shape[1]:
             raise ValueError(f"the matrix must be square, not of shape {U.shape}")
+        if not U.data.flags.c_contiguous:
+            U = U._replace(data=np.ascontiguousarray(U.data)) if isinstance(U, Csr) else U.copy()
         if hasattr(U, "has_sorted_indices") and not U.has_sorted_indices:
             U.sort_indices()
         if not np.diff(U.indptr).all():

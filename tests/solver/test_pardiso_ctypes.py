@@ -113,3 +113,26 @@ def test_a_pardiso_error_says_what_failed():
 
     ref = spla.spsolve(A.tocsc(), np.ones(64))
     assert np.linalg.norm(x - ref) <= 1e-10 * np.linalg.norm(ref)
+
+
+def test_strided_entries_are_read_as_the_matrix_not_as_memory():
+    """A Csr or SciPy matrix whose entries are a strided view (every other element of a
+    larger array) is solved as that matrix, against spsolve: PARDISO is handed contiguous
+    entries, not the view's first address (from which it read the gaps as entries)."""
+    import scipy.sparse.linalg as spla
+
+    A = _laplacian(3) + sp.diags(np.linspace(0.0, 1.0, 27))
+    U = sp.triu(A, format="csr")
+    wide = np.zeros((len(U.data), 2))
+    wide[:, 0] = U.data
+    strided = wide[:, 0]  # stride 16 bytes
+    assert not strided.flags.c_contiguous
+    b = np.arange(1.0, 28.0)
+    ref = spla.spsolve(A.tocsc(), b)
+    for M in (
+        linear.Csr(strided, U.indices, U.indptr, U.shape),
+        sp.csr_matrix((strided, U.indices, U.indptr), shape=U.shape),
+    ):
+        _, factor = linear.make_linear_solver("pardiso")
+        x = factor(M)(b)
+        assert np.linalg.norm(x - ref) <= 1e-10 * np.linalg.norm(ref)
