@@ -151,6 +151,16 @@ def _libmkl() -> ctypes.CDLL:
         import pypardiso
 
         lib = pypardiso.PyPardisoSolver().libmkl
+    # the 32-bit integer interface (LP64), which the int32 arrays below are for, before any
+    # other MKL call: MKL_INTERFACE_LAYER=ILP64 in the environment would otherwise make
+    # PARDISO read them as 64-bit integers (an error -2, or worse); this call outranks it
+    layer = getattr(lib, "MKL_Set_Interface_Layer", None)  # mkl_rt's choice at run time
+    if layer is not None:
+        layer.restype, layer.argtypes = ctypes.c_int, [ctypes.c_int]
+        if layer(0) != 0:  # MKL_INTERFACE_LP64; another layer was fixed earlier in-process
+            raise OSError(
+                "MKL runs its ILP64 interface in this process: frde's PARDISO call needs LP64"
+            )
     p_i32, p_any = ctypes.POINTER(ctypes.c_int32), ctypes.c_void_p
     lib.pardiso.argtypes = [
         ctypes.POINTER(ctypes.c_int64),  # pt: the handle's 64 internal pointers

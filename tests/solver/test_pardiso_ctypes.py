@@ -136,3 +136,32 @@ def test_strided_entries_are_read_as_the_matrix_not_as_memory():
         _, factor = linear.make_linear_solver("pardiso")
         x = factor(M)(b)
         assert np.linalg.norm(x - ref) <= 1e-10 * np.linalg.norm(ref)
+
+
+def test_mkl_interface_layer_ilp64_in_the_environment_is_overridden():
+    """MKL_INTERFACE_LAYER=ILP64 (set for another program's MKL) does not reach frde's call,
+    which passes 32-bit integers: the solve in such a process matches spsolve (it failed
+    with error -2, the int32 arrays read as int64)."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    code = (
+        "import numpy as np, scipy.sparse as sp, scipy.sparse.linalg as spla\n"
+        "from frde.solver.fem.linear import make_linear_solver\n"
+        "A = (sp.diags([-1.0, 2.5, -1.0], [-1, 0, 1], shape=(50, 50))).tocsr()\n"
+        "b = np.arange(50.0)\n"
+        "_, factor = make_linear_solver('pardiso')\n"
+        "x = factor(sp.triu(A, format='csr'))(b)\n"
+        "ref = spla.spsolve(A.tocsc(), b)\n"
+        "print(np.linalg.norm(x - ref) / np.linalg.norm(ref))\n"
+    )
+    env = dict(os.environ, MKL_INTERFACE_LAYER="ILP64")
+    root = Path(__file__).resolve().parents[2]
+    env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(root), env.get("PYTHONPATH")]))
+    out = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert float(out.stdout.split()[-1]) <= 1e-10
