@@ -316,6 +316,13 @@ class _PardisoSymmetric:
             raise TypeError(f"PARDISO takes float64 matrices, not {U.data.dtype}")
         return U
 
+    def _renew(self) -> None:
+        """This handle's MKL memory released and a fresh handle of ``self.mtype`` in its
+        place (analysis, thread count and all: as a new solver)."""
+        self.solver.free()
+        self.solver = self._new_solver()
+        self.pattern = self._one_based = self.threads = None
+
     def _factorize(self, U) -> None:
         p = self.pattern
         same = p is not None and (
@@ -324,14 +331,20 @@ class _PardisoSymmetric:
         )
         dummy = np.zeros((U.shape[0], 1))
         if not same:
-            self.pattern = (U.indptr, U.indices)  # (a Csr's arrays are the pattern's own)
-            if not isinstance(U, Csr):  # a SciPy matrix's may change with it
-                self.pattern = (U.indptr.copy(), U.indices.copy())
+            self.pattern = None  # analysed only once phase 11 has succeeded: a failure (or a
+            # refused index range) must not make the next matrix of the pattern skip it
             self._one_based = (
                 index32(U.indptr, "entries") + np.int32(1),
                 index32(U.indices, "columns") + np.int32(1),
             )
-            self._call(11, U, dummy)
+            try:
+                self._call(11, U, dummy)
+            except PardisoError:  # MKL then refuses every later matrix on this handle (-2,
+                self._renew()  # even for a good one): a fresh handle for the next matrix
+                raise
+            self.pattern = (U.indptr, U.indices)  # (a Csr's arrays are the pattern's own)
+            if not isinstance(U, Csr):  # a SciPy matrix's may change with it
+                self.pattern = (U.indptr.copy(), U.indices.copy())
         self._call(22, U, dummy)
 
     def __call__(self, U):

@@ -165,3 +165,23 @@ def test_mkl_interface_layer_ilp64_in_the_environment_is_overridden():
     )
     assert out.returncode == 0, out.stderr[-2000:]
     assert float(out.stdout.split()[-1]) <= 1e-10
+
+
+def test_a_failed_analysis_is_not_taken_for_done():
+    """A pattern whose symbolic analysis (phase 11) failed is analysed again for its next
+    matrix, not factorized on the failed analysis (the pattern was recorded before phase 11
+    ran: the retry failed in phase 22 instead), and the solver still takes a good matrix
+    afterwards (MKL refused every later matrix, good ones too, on the handle that failed)."""
+    bad = sp.csr_matrix(  # upper triangle without row 0's diagonal: PARDISO refuses it
+        (np.array([1.0, 2.0]), np.array([1, 1]), np.array([0, 1, 2])), shape=(2, 2)
+    )
+    _, factor = linear.make_linear_solver("pardiso")
+    for _ in range(2):
+        with pytest.raises(linear.PardisoError) as info:
+            factor(bad.copy())
+        assert info.value.phase == 11
+    with pytest.raises(ValueError, match="int32 indices"):  # refused before phase 11
+        factor(linear.Csr(np.ones(2), np.array([0, 1]), np.array([0, 1, 2**32 + 2]), (2, 2)))
+    good = sp.csr_matrix(np.array([[4.0, 1.0], [0.0, 3.0]]))  # upper of [[4, 1], [1, 3]]
+    x = factor(good)(np.array([1.0, 2.0]))
+    assert np.linalg.norm(x - np.array([1.0, 7.0]) / 11.0) <= 1e-12
