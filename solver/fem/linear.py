@@ -222,6 +222,11 @@ class _PardisoHandle:
     def call(self, phase: int, n: int, a: np.ndarray, ia: np.ndarray, ja: np.ndarray, b):
         """PARDISO's ``phase`` on the (n, n) matrix of one-based int32 ``ia``, ``ja`` and
         float64 ``a``, right-hand sides ``b`` (n, nrhs) Fortran order; returns x like b."""
+        if phase == 33 and not self.pt.any():  # a fresh or released handle: MKL segfaults
+            raise RuntimeError(
+                "PARDISO solve on a handle without a factorization: the solver's matrix failed "
+                "to factorize after this solve was made"
+            )
         x = np.zeros_like(b)
         err = ctypes.c_int32(0)
         i32, p_i32 = ctypes.c_int32, ctypes.POINTER(ctypes.c_int32)
@@ -289,7 +294,7 @@ class _PardisoSymmetric:
         n = U.shape[0]
         if self.threads is None:
             self.threads = 1 if n < SINGLE_THREAD_BELOW_UNKNOWNS else 0
-        ia, ja = self._one_based
+        ia, ja = self._one_based or (None, None)  # (None: not analysed, so no solve)
         if not self.threads:
             return s.call(phase, n, U.data, ia, ja, b)
         previous = _mkl_threads_local(s.lib, self.threads)

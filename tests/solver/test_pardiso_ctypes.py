@@ -185,3 +185,39 @@ def test_a_failed_analysis_is_not_taken_for_done():
     good = sp.csr_matrix(np.array([[4.0, 1.0], [0.0, 3.0]]))  # upper of [[4, 1], [1, 3]]
     x = factor(good)(np.array([1.0, 2.0]))
     assert np.linalg.norm(x - np.array([1.0, 7.0]) / 11.0) <= 1e-12
+
+
+def test_a_solve_whose_handle_lost_its_factorization_raises_not_crashes():
+    """A solve made before a later matrix failed to factorize (its handle released and
+    replaced) raises a clear error, not a TypeError of the missing arrays; and PARDISO's
+    phase 33 on a handle without a factorization, which it would reach with them, is a
+    segfault. Run in a child process, so that a crash fails only this test."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    code = (
+        "import numpy as np, scipy.sparse as sp\n"
+        "from frde.solver.fem.linear import PardisoError, make_linear_solver\n"
+        "_, factor = make_linear_solver('pardiso')\n"
+        "solve = factor(sp.csr_matrix(np.array([[4.0, 1.0], [0.0, 3.0]])))\n"
+        "bad = sp.csr_matrix((np.array([1.0, 2.0]), np.array([1, 1]), np.array([0, 1, 2])),"
+        " shape=(2, 2))\n"
+        "try:\n"
+        "    factor(bad)\n"
+        "except PardisoError:\n"
+        "    pass\n"
+        "try:\n"
+        "    solve(np.ones(2))\n"
+        "except RuntimeError as exc:\n"
+        "    print('raised:', exc)\n"
+    )
+    root = Path(__file__).resolve().parents[2]
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(root), env.get("PYTHONPATH")]))
+    out = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120
+    )
+    assert out.returncode == 0, f"exit {out.returncode}: {out.stderr[-2000:]}"
+    assert "raised: PARDISO solve on a handle without a factorization" in out.stdout
