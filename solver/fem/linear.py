@@ -17,6 +17,7 @@ import ctypes
 import functools
 import importlib.util
 import os
+import weakref
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -38,6 +39,23 @@ class Csr(NamedTuple):
 
 Factor = Callable[[Any], Callable[[np.ndarray], np.ndarray]]
 """factor(A) -> solve(b); A a ``Csr`` or a SciPy sparse matrix."""
+
+
+INDEX32_MAX = int(np.iinfo(np.int32).max) - 1
+"""The largest index (and entry count) frde's int32 CSR arrays and MKL PARDISO's 32-bit
+interface take (its one-based row starts end at nnz + 1): 2^31 - 2."""
+
+
+def index32(a: np.ndarray, what: str = "entries") -> np.ndarray:
+    """The index array ``a`` (CSR row starts or columns) as int32; ValueError where a value
+    does not fit (a cast would wrap it silently: another matrix, or a crash in MKL)."""
+    a = np.asarray(a)
+    if a.size and not 0 <= int(a.min()) <= int(a.max()) <= INDEX32_MAX:
+        raise ValueError(
+            f"the sparse matrix has {int(a.max())} {what}: frde's CSR arrays (and MKL "
+            f"PARDISO's 32-bit interface) take int32 indices, at most {INDEX32_MAX}"
+        )
+    return a.astype(np.int32, copy=False)
 
 
 def to_scipy(A):
@@ -85,13 +103,37 @@ def _mkl_rt_path() -> str | None:
     return None
 
 
+PARDISO_ERRORS = {
+    -1: "input inconsistent",
+    -2: "not enough memory",
+    -3: "reordering problem",
+    -4: "zero pivot (under Cholesky: the matrix is not positive definite)",
+    -5: "unclassified internal error",
+    -6: "reordering failed",
+    -7: "diagonal matrix is singular",
+    -8: "32-bit integer overflow (the factor is too large for the 32-bit interface)",
+    -9: "not enough memory for the out-of-core mode",
+    -10: "error opening the out-of-core files",
+    -11: "read/write error with the out-of-core files",
+    -12: "pardiso_64 called from the 32-bit library",
+    -13: "interrupted by mkl_progress",
+    -15: "internal error (switch matching off)",
+}
+"""MKL PARDISO's error numbers and their meaning (MKL's reference for ``pardiso``)."""
+
+_PHASES = {11: "analysis", 22: "factorization", 33: "solve", -1: "release"}
+
+
 class PardisoError(RuntimeError):
     """MKL PARDISO returned an error (``code``: its error number, e.g. -4 for a zero pivot,
-    a matrix that is not positive definite under Cholesky)."""
+    a matrix that is not positive definite under Cholesky; ``phase``: the phase it failed in,
+    None if not known)."""
 
-    def __init__(self, code: int):
-        self.code = int(code)
-        super().__init__(f"PARDISO failed with error {self.code}")
+    def __init__(self, code: int, phase: int | None = None):
+        self.code, self.phase = int(code), phase
+        what = PARDISO_ERRORS.get(self.code, "unknown error")
+        where = "" if phase is None else f" in its {_PHASES.get(phase, f'phase {phase}')}"
+        super().__init__(f"MKL PARDISO failed{where} with error {self.code}: {what}")
 
 
 @functools.cache
@@ -109,6 +151,16 @@ def _libmkl() -> ctypes.CDLL:
         import pypardiso
 
         lib = pypardiso.PyPardisoSolver().libmkl
+    # the 32-bit integer interface (LP64), which the int32 arrays below are for, before any
+    # other MKL call: MKL_INTERFACE_LAYER=ILP64 in the environment would otherwise make
+    # PARDISO read them as 64-bit integers (an error -2, or worse); this call outranks it
+    layer = getattr(lib, "MKL_Set_Interface_Layer", None)  # mkl_rt's choice at run time
+    if layer is not None:
+        layer.restype, layer.argtypes = ctypes.c_int, [ctypes.c_int]
+        if layer(0) != 0:  # MKL_INTERFACE_LP64; another layer was fixed earlier in-process
+            raise OSError(
+                "MKL runs its ILP64 interface in this process: frde's PARDISO call needs LP64"
+            )
     p_i32, p_any = ctypes.POINTER(ctypes.c_int32), ctypes.c_void_p
     lib.pardiso.argtypes = [
         ctypes.POINTER(ctypes.c_int64),  # pt: the handle's 64 internal pointers
@@ -130,6 +182,27 @@ def _mkl_threads_local(libmkl, n: int) -> int:
     return int(fn(n))
 
 
+def _release(lib: ctypes.CDLL, pt: np.ndarray, iparm: np.ndarray, mtype: int) -> None:
+    """PARDISO's phase -1 on the handle ``pt`` (64,) int64: all of its memory in MKL released
+    (MKL zeroes ``pt``); nothing for a handle never analysed (``pt`` all zero)."""
+    if not pt.any():
+        return
+    i32, p_i32 = ctypes.c_int32, ctypes.POINTER(ctypes.c_int32)
+    one, none = np.ones(1, dtype=np.int32), np.zeros(1)
+    err = i32(0)
+    lib.pardiso(
+        pt.ctypes.data_as(ctypes.POINTER(ctypes.c_int64)),
+        ctypes.byref(i32(1)), ctypes.byref(i32(1)), ctypes.byref(i32(mtype)),
+        ctypes.byref(i32(-1)), ctypes.byref(i32(0)),
+        none.ctypes.data, one.ctypes.data_as(p_i32), one.ctypes.data_as(p_i32),
+        one.ctypes.data_as(p_i32), ctypes.byref(i32(1)),
+        iparm.ctypes.data_as(p_i32), ctypes.byref(i32(0)),
+        none.ctypes.data, none.ctypes.data, ctypes.byref(err),
+    )  # fmt: skip
+    if err.value != 0:
+        raise PardisoError(err.value, -1)
+
+
 class _PardisoHandle:
     """One MKL PARDISO handle (its ``pt`` and ``iparm``) for real matrices of type ``mtype``
     in CSR (one-based arrays, as pypardiso passed them: its settings and its numbers)."""
@@ -140,10 +213,20 @@ class _PardisoHandle:
         self.pt = np.zeros(64, dtype=np.int64)
         self.iparm = np.zeros(64, dtype=np.int32)
         self.perm = np.zeros(0, dtype=np.int32)
+        # MKL's memory of the handle (its factor: megabytes) is released with the handle, not
+        # only by an explicit free(): a solver per solve (a study's cases in one worker) would
+        # otherwise keep every factor it ever made; not at exit (the process frees it all)
+        self._finalizer = weakref.finalize(self, _release, self.lib, self.pt, self.iparm, mtype)
+        self._finalizer.atexit = False
 
     def call(self, phase: int, n: int, a: np.ndarray, ia: np.ndarray, ja: np.ndarray, b):
         """PARDISO's ``phase`` on the (n, n) matrix of one-based int32 ``ia``, ``ja`` and
         float64 ``a``, right-hand sides ``b`` (n, nrhs) Fortran order; returns x like b."""
+        if phase == 33 and not self.pt.any():  # a fresh or released handle: MKL segfaults
+            raise RuntimeError(
+                "PARDISO solve on a handle without a factorization: the solver's matrix failed "
+                "to factorize after this solve was made"
+            )
         x = np.zeros_like(b)
         err = ctypes.c_int32(0)
         i32, p_i32 = ctypes.c_int32, ctypes.POINTER(ctypes.c_int32)
@@ -157,13 +240,13 @@ class _PardisoHandle:
             b.ctypes.data, x.ctypes.data, ctypes.byref(err),
         )  # fmt: skip
         if err.value != 0:
-            raise PardisoError(err.value)
+            raise PardisoError(err.value, phase)
         return x
 
     def free(self) -> None:
-        """Release all of the handle's memory in MKL (phase -1)."""
-        one = np.ones(1, dtype=np.int32)
-        self.call(-1, 0, np.zeros(0), one, np.zeros(0, dtype=np.int32), np.zeros(0))
+        """Release all of the handle's memory in MKL (phase -1) now; the handle is not to be
+        used after it."""
+        self._finalizer()
 
 
 class _PardisoSymmetric:
@@ -211,7 +294,7 @@ class _PardisoSymmetric:
         n = U.shape[0]
         if self.threads is None:
             self.threads = 1 if n < SINGLE_THREAD_BELOW_UNKNOWNS else 0
-        ia, ja = self._one_based
+        ia, ja = self._one_based or (None, None)  # (None: not analysed, so no solve)
         if not self.threads:
             return s.call(phase, n, U.data, ia, ja, b)
         previous = _mkl_threads_local(s.lib, self.threads)
@@ -224,9 +307,12 @@ class _PardisoSymmetric:
     def _checked(U):
         """U's (indptr, indices, data) for PARDISO: square, float64, sorted columns (a SciPy
         matrix is sorted in place), no empty row (PARDISO would crash on it: the matrix is
-        singular)."""
+        singular), contiguous entries (PARDISO reads them as they lie in memory: a strided
+        view's are copied, U with them)."""
         if U.shape[0] != U.shape[1]:
             raise ValueError(f"the matrix must be square, not of shape {U.shape}")
+        if not U.data.flags.c_contiguous:
+            U = U._replace(data=np.ascontiguousarray(U.data)) if isinstance(U, Csr) else U.copy()
         if hasattr(U, "has_sorted_indices") and not U.has_sorted_indices:
             U.sort_indices()
         if not np.diff(U.indptr).all():
@@ -234,6 +320,13 @@ class _PardisoSymmetric:
         if U.data.dtype != np.float64:
             raise TypeError(f"PARDISO takes float64 matrices, not {U.data.dtype}")
         return U
+
+    def _renew(self) -> None:
+        """This handle's MKL memory released and a fresh handle of ``self.mtype`` in its
+        place (analysis, thread count and all: as a new solver)."""
+        self.solver.free()
+        self.solver = self._new_solver()
+        self.pattern = self._one_based = self.threads = None
 
     def _factorize(self, U) -> None:
         p = self.pattern
@@ -243,14 +336,20 @@ class _PardisoSymmetric:
         )
         dummy = np.zeros((U.shape[0], 1))
         if not same:
+            self.pattern = None  # analysed only once phase 11 has succeeded: a failure (or a
+            # refused index range) must not make the next matrix of the pattern skip it
+            self._one_based = (
+                index32(U.indptr, "entries") + np.int32(1),
+                index32(U.indices, "columns") + np.int32(1),
+            )
+            try:
+                self._call(11, U, dummy)
+            except PardisoError:  # MKL then refuses every later matrix on this handle (-2,
+                self._renew()  # even for a good one): a fresh handle for the next matrix
+                raise
             self.pattern = (U.indptr, U.indices)  # (a Csr's arrays are the pattern's own)
             if not isinstance(U, Csr):  # a SciPy matrix's may change with it
                 self.pattern = (U.indptr.copy(), U.indices.copy())
-            self._one_based = (
-                U.indptr.astype(np.int32) + np.int32(1),
-                U.indices.astype(np.int32) + np.int32(1),
-            )
-            self._call(11, U, dummy)
         self._call(22, U, dummy)
 
     def __call__(self, U):
@@ -267,8 +366,16 @@ class _PardisoSymmetric:
             self._factorize(U)
 
         def solve(b: np.ndarray) -> np.ndarray:
-            x = self._call(33, U, np.asfortranarray(b.reshape(-1, 1), dtype=np.float64))
-            return x[:, 0]
+            """x of U x = b: b (n,) or (n, nrhs), x of b's shape (as SuperLU's solve)."""
+            b = np.asarray(b)
+            if b.ndim == 1:
+                x = self._call(33, U, np.asfortranarray(b.reshape(-1, 1), dtype=np.float64))
+                return x[:, 0]
+            if b.ndim != 2 or b.shape[0] != U.shape[0]:
+                raise ValueError(
+                    f"b must be ({U.shape[0]},) or ({U.shape[0]}, nrhs), not {b.shape}"
+                )
+            return self._call(33, U, np.asfortranarray(b, dtype=np.float64))  # nrhs columns
 
         return solve
 
