@@ -5,7 +5,6 @@ assembled system against finite differences, and commit / restore semantics."""
 from __future__ import annotations
 
 import numpy as np
-import pytest
 from frde.solver.material import FiberDE
 from frde.solver.material_terms import Kinematics
 
