@@ -109,9 +109,19 @@ def _series(o: CaseOutcome, x: str, y: str, scale: float = 1.0) -> tuple[np.ndar
 
 
 def _sorted_by_angle(outcomes: list[CaseOutcome]) -> list[CaseOutcome]:
-    def key(o: CaseOutcome) -> tuple[float, float, str]:
+    """By fibre angle (no fibres first), electrode length, then the numeric values of the
+    swept parameters (7600 V before 11400 V, which a sort of the labels reverses)."""
+
+    def number(v: Any) -> tuple[int, float, str]:
+        try:
+            return (0, float(v), "")
+        except (TypeError, ValueError):
+            return (1, 0.0, str(v))
+
+    def key(o: CaseOutcome) -> tuple:
         a = fiber_angle(o.case)
-        return (-1.0 if a is None else a, electrode_length(o.case) or 0.0, o.label)
+        swept = tuple(number(o.params[k]) for k in sorted(o.params))
+        return (-1.0 if a is None else a, electrode_length(o.case) or 0.0, swept, o.label)
 
     return sorted(outcomes, key=key)
 

@@ -211,3 +211,28 @@ def test_film_plots_from_solved_film_cases(tmp_path):
     files = {f.name for f in write_plots(outcomes, tmp_path, "films")}
     assert {"film-field-vs-stretch.png", "pull-in-vs-fibre-angle.png"} <= files
     assert "tip-deflection-vs-voltage.png" not in files
+
+
+def test_curves_of_a_swept_number_are_ordered_by_its_value_not_its_label():
+    """7600 V before 11400 V before 15200 V in a plot's legend (a sort of the labels gives
+    11400, 15200, 7600); a parameter that is not a number sorts after the numbers."""
+    from frde.studies.plots import _sorted_by_angle
+
+    volts = [11400.0, 15200.0, 7600.0]
+    outcomes = [
+        handmade_outcome(
+            f"voltage_V={v:g}",
+            {"loading": {"voltage_V": v, "increments": 2}},
+            bilayer_steps(2, 0.0),
+            params={"loading.voltage_V": v},
+        )
+        for v in volts
+    ]
+    odd = handmade_outcome(
+        "voltage_V=list",
+        {"loading": {"voltage_V": 100.0, "increments": 2}},
+        bilayer_steps(2, 0.0),
+        params={"loading.voltage_V": [1, 2]},
+    )
+    order = [o.params["loading.voltage_V"] for o in _sorted_by_angle([odd, *outcomes])]
+    assert order == [7600.0, 11400.0, 15200.0, [1, 2]]
