@@ -182,25 +182,33 @@ def _mkl_threads_local(libmkl, n: int) -> int:
     return int(fn(n))
 
 
+def _pardiso(lib, pt, iparm, mtype: int, phase: int, n: int, a, ia, ja, perm, b, x) -> int:
+    """One call of MKL's ``pardiso`` on the handle ``pt`` (64,) int64 with ``iparm`` (64,)
+    int32: the (n, n) matrix of float64 ``a`` and one-based int32 ``ia``, ``ja``, right-hand
+    sides ``b`` and solution ``x`` (n, nrhs) Fortran order (or (n,)); returns MKL's error."""
+    i32, p_i32 = ctypes.c_int32, ctypes.POINTER(ctypes.c_int32)
+    err = i32(0)
+    lib.pardiso(
+        pt.ctypes.data_as(ctypes.POINTER(ctypes.c_int64)),
+        ctypes.byref(i32(1)), ctypes.byref(i32(1)), ctypes.byref(i32(mtype)),
+        ctypes.byref(i32(phase)), ctypes.byref(i32(n)),
+        a.ctypes.data, ia.ctypes.data_as(p_i32), ja.ctypes.data_as(p_i32),
+        perm.ctypes.data_as(p_i32), ctypes.byref(i32(1 if b.ndim == 1 else b.shape[1])),
+        iparm.ctypes.data_as(p_i32), ctypes.byref(i32(0)),
+        b.ctypes.data, x.ctypes.data, ctypes.byref(err),
+    )  # fmt: skip
+    return err.value
+
+
 def _release(lib: ctypes.CDLL, pt: np.ndarray, iparm: np.ndarray, mtype: int) -> None:
     """PARDISO's phase -1 on the handle ``pt`` (64,) int64: all of its memory in MKL released
     (MKL zeroes ``pt``); nothing for a handle never analysed (``pt`` all zero)."""
     if not pt.any():
         return
-    i32, p_i32 = ctypes.c_int32, ctypes.POINTER(ctypes.c_int32)
     one, none = np.ones(1, dtype=np.int32), np.zeros(1)
-    err = i32(0)
-    lib.pardiso(
-        pt.ctypes.data_as(ctypes.POINTER(ctypes.c_int64)),
-        ctypes.byref(i32(1)), ctypes.byref(i32(1)), ctypes.byref(i32(mtype)),
-        ctypes.byref(i32(-1)), ctypes.byref(i32(0)),
-        none.ctypes.data, one.ctypes.data_as(p_i32), one.ctypes.data_as(p_i32),
-        one.ctypes.data_as(p_i32), ctypes.byref(i32(1)),
-        iparm.ctypes.data_as(p_i32), ctypes.byref(i32(0)),
-        none.ctypes.data, none.ctypes.data, ctypes.byref(err),
-    )  # fmt: skip
-    if err.value != 0:
-        raise PardisoError(err.value, -1)
+    err = _pardiso(lib, pt, iparm, mtype, -1, 0, none, one, one, one, none, none)
+    if err != 0:
+        raise PardisoError(err, -1)
 
 
 class _PardisoHandle:
@@ -228,19 +236,10 @@ class _PardisoHandle:
                 "to factorize after this solve was made"
             )
         x = np.zeros_like(b)
-        err = ctypes.c_int32(0)
-        i32, p_i32 = ctypes.c_int32, ctypes.POINTER(ctypes.c_int32)
-        self.lib.pardiso(
-            self.pt.ctypes.data_as(ctypes.POINTER(ctypes.c_int64)),
-            ctypes.byref(i32(1)), ctypes.byref(i32(1)), ctypes.byref(i32(self.mtype)),
-            ctypes.byref(i32(phase)), ctypes.byref(i32(n)),
-            a.ctypes.data, ia.ctypes.data_as(p_i32), ja.ctypes.data_as(p_i32),
-            self.perm.ctypes.data_as(p_i32), ctypes.byref(i32(1 if b.ndim == 1 else b.shape[1])),
-            self.iparm.ctypes.data_as(p_i32), ctypes.byref(i32(0)),
-            b.ctypes.data, x.ctypes.data, ctypes.byref(err),
-        )  # fmt: skip
-        if err.value != 0:
-            raise PardisoError(err.value, phase)
+        err = _pardiso(self.lib, self.pt, self.iparm, self.mtype, phase, n, a, ia, ja,
+                       self.perm, b, x)  # fmt: skip
+        if err != 0:
+            raise PardisoError(err, phase)
         return x
 
     def free(self) -> None:
@@ -359,10 +358,8 @@ class _PardisoSymmetric:
         except PardisoError as exc:
             if self.mtype != 2 or exc.code != -4:
                 raise
-            self.solver.free()
             self.mtype = -2  # not positive definite: pivoting LDL^T from now on
-            self.solver = self._new_solver()
-            self.pattern = self._one_based = self.threads = None
+            self._renew()
             self._factorize(U)
 
         def solve(b: np.ndarray) -> np.ndarray:
