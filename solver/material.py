@@ -230,9 +230,10 @@ class FiberDE:
         (*shape, history_slots, 3, 3)."""
         return np.broadcast_to(I3, (*shape, self.history_slots, 3, 3)).copy()
 
-    def _updated(self, k: Kinematics, history: np.ndarray, dt_s: float, acc=None):
+    def _updated(self, k: Kinematics, history: np.ndarray, dt_s: float, acc=None, stress=True):
         """(sum of the branches' algorithmic S, the updated history) from the history of
-        shape (..., history_slots, 3, 3); with ``acc`` (a TangentSum) adds their tangent."""
+        shape (..., history_slots, 3, 3); with ``acc`` (a TangentSum) adds their tangent;
+        ``stress`` False: the update alone (S is 0)."""
         if not (math.isfinite(dt_s) and dt_s >= 0):
             raise ValueError(f"dt_s (= {dt_s}) must be a finite number >= 0")
         history = np.asarray(history, dtype=float)
@@ -244,6 +245,9 @@ class FiberDE:
         Cbar_n = history[..., nb, :, :] if self.history_slots > nb else None
         S, new = 0.0, []
         for b, term in enumerate(self.branch_terms):
+            if not stress:
+                new.append(term.update(k, history[..., b, :, :], dt_s, Cbar_n))
+                continue
             Sb, Cv = term.algorithmic(k, history[..., b, :, :], dt_s, acc, Cbar_n=Cbar_n)
             S = S + Sb
             new.append(Cv)
@@ -260,7 +264,7 @@ class FiberDE:
     def updated_history(self, F: np.ndarray, history: np.ndarray, dt_s: float) -> np.ndarray:
         """The history a step to F (..., 3, 3) with the time increment dt_s (s) commits from
         ``history`` (the update the FE solver and the material point share)."""
-        return self._updated(Kinematics.of(F, None), history, dt_s)[1]
+        return self._updated(Kinematics.of(F, None), history, dt_s, stress=False)[1]
 
     # ------------------------------------------------------------------ energy and stresses
     def energy(

@@ -398,7 +398,6 @@ class _Integrator:
             return StageOutcome("failed", why, q, lam)
         info.update(time_step_s=dt_nom, steps=0, steps_failed=0, scheme=self.dyn.scheme)
         if asm.has_history:  # dt = 0: Cv stay, Cbar_n of the exponential update is this state's
-            asm.dt_s = 0.0
             asm.commit(system.state(q, lam))
         # the acceleration that balances the load at t = 0 (a step load acts at once)
         R0 = system.residual(q, lam) + (0.0 if self.C is None else self.C @ v)
