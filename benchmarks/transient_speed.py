@@ -6,7 +6,7 @@ Rayleigh damping (zeta_1 = 0.02). Prints the wall time of the solve, the steps, 
 iterations and the tangents (factorizations) it took, and the tip at the end.
 
     python benchmarks/transient_speed.py [--voltage 1000] [--periods 20] [--coarse]
-        [--fibres 90] [--rho-inf 0.8] [--drive step|sine]
+        [--fibres 90] [--rho-inf 0.8] [--drive step|sine] [--steps-per-period 30]
 
 ``--drive sine``: lam = sin(pi f1 t) instead of the step (the field squared drives the
 first mode at resonance, from a smooth start). ``--coarse``: the 6 x 2 x 1 mesh of the
@@ -25,7 +25,14 @@ import time
 
 
 def case(
-    voltage_V, periods, coarse: bool, f1_Hz: float | None, fibres=None, rho_inf=0.8, drive="step"
+    voltage_V,
+    periods,
+    coarse: bool,
+    f1_Hz: float | None,
+    fibres=None,
+    rho_inf=0.8,
+    drive="step",
+    steps_per_period: int | None = None,
 ) -> dict:
     c: dict = {
         "problem": "bilayer",
@@ -41,6 +48,8 @@ def case(
         else:
             c["loading"].update(ramp_s=0.0, hold_s=periods / f1_Hz)
         c["dynamics"] = {"alpha_per_s": 2 * 0.02 * 2 * math.pi * f1_Hz, "rho_inf": rho_inf}
+        if steps_per_period is not None:
+            c["dynamics"]["steps_per_period"] = steps_per_period
     return c
 
 
@@ -52,6 +61,7 @@ def main() -> None:
     ap.add_argument("--fibres", type=float, default=None, help="fibre angle (deg)")
     ap.add_argument("--rho-inf", type=float, default=0.8)
     ap.add_argument("--drive", choices=["step", "sine"], default="step")
+    ap.add_argument("--steps-per-period", type=int, default=None, help="default: 30")
     args = ap.parse_args()
     from frde.solver.run import solve_case
 
@@ -60,7 +70,16 @@ def main() -> None:
     f1 = solve_case(modes)["steps"][-1]["frequency_1_Hz"]
     t, cpu = time.perf_counter(), time.process_time()
     res = solve_case(
-        case(args.voltage, args.periods, args.coarse, f1, args.fibres, args.rho_inf, args.drive)
+        case(
+            args.voltage,
+            args.periods,
+            args.coarse,
+            f1,
+            args.fibres,
+            args.rho_inf,
+            args.drive,
+            args.steps_per_period,
+        )  # fmt: skip
     )
     wall, cpu = time.perf_counter() - t, time.process_time() - cpu
     prov = res["provenance"]
@@ -72,6 +91,7 @@ def main() -> None:
         "fibres_deg": args.fibres,
         "drive": args.drive,
         "rho_inf": args.rho_inf,
+        "steps_per_period": args.steps_per_period or 30,
         "f1_Hz": round(f1, 5),
         "periods": args.periods,
         "wall_s": round(wall, 2),
