@@ -6,16 +6,26 @@ Newton iterations, tangents (factorizations), wall time and the tip deflection p
 
     python benchmarks/fibre_switch.py                 # PARDISO when installed, else SuperLU
     FRDE_LINEAR_SOLVER=scipy python benchmarks/fibre_switch.py
+    FRDE_LINEAR_SOLVER=scipy python benchmarks/fibre_switch.py --census
+
+``--census`` solves the first report alone (0 to 1 kV in one increment) and prints, per Newton
+iteration, the residual and a census of the tip pad's fibre invariant x = I_f - 1 at its
+quadrature points: how many are stretched (x > 0), how many changed side since the previous
+iterate, and how many sit within 1e-6 and 1e-9 of the switch (docs/mesh-cases.md).
 """
 
 from __future__ import annotations
 
+import argparse
+import logging
 import shutil
 import tempfile
 import time
 import tomllib
 from pathlib import Path
 
+import numpy as np
+from frde.solver import material_terms
 from frde.solver.run import solve_case
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "gripper-finger"
@@ -29,11 +39,59 @@ def case() -> dict:
     return c
 
 
+class Census(logging.Handler):
+    """Records the pad's fibre invariant at every material evaluation and prints, at each of
+    the Newton solver's iteration lines, the census of the latest one."""
+
+    PAD_POINTS = 1000  # the pad's batch is the only one with fibres and more points than this
+
+    def __init__(self) -> None:
+        super().__init__(logging.DEBUG)
+        self.last: np.ndarray | None = None
+        self.previous: np.ndarray | None = None
+        self._families = material_terms.FiberFamilies._families
+
+        def families(term, k):
+            out = self._families(term, k)
+            x = out[0][1]
+            if x.size > self.PAD_POINTS:
+                self.last = x.ravel().copy()
+            return out
+
+        material_terms.FiberFamilies._families = families
+        print("iteration  |r| N      stretched  changed side  |x|<1e-6  |x|<1e-9  (of points)")
+
+    def emit(self, record: logging.LogRecord) -> None:
+        if " it=" not in record.getMessage() or self.last is None:
+            return
+        x, p = self.last, self.previous
+        flips = "-" if p is None or p.shape != x.shape else str(int(((x > 0) != (p > 0)).sum()))
+        it, r = record.args[2], record.args[3]
+        print(
+            f"{it:9d}  {r:.3e}  {int((x > 0).sum()):9d}  {flips:>12}  "
+            f"{int((np.abs(x) < 1e-6).sum()):8d}  {int((np.abs(x) < 1e-9).sum()):8d}  ({x.size})"
+        )
+        self.previous = x
+
+    def close(self) -> None:
+        material_terms.FiberFamilies._families = self._families
+        super().close()
+
+
 def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--census", action="store_true", help="the first report's switch census")
+    census = ap.parse_args().census
     with tempfile.TemporaryDirectory() as tmp:
         shutil.copy(EXAMPLE / "finger.geo", tmp)
         c = case()
         c["geometry"]["geo_file"] = str(Path(tmp) / "finger.geo")
+        if census:
+            c["loading"].update(voltage_V=1000.0, increments=1)
+            log = logging.getLogger("frde.newton")
+            handler = Census()
+            log.addHandler(handler)
+            log.setLevel(logging.DEBUG)
         t = time.perf_counter()
         r = solve_case(c)
         wall = time.perf_counter() - t
