@@ -7,6 +7,7 @@ Newton iterations, tangents (factorizations), wall time and the tip deflection p
     python benchmarks/fibre_switch.py                 # PARDISO when installed, else SuperLU
     FRDE_LINEAR_SOLVER=scipy python benchmarks/fibre_switch.py
     FRDE_LINEAR_SOLVER=scipy python benchmarks/fibre_switch.py --census
+    FRDE_LINEAR_SOLVER=scipy python benchmarks/fibre_switch.py --rtol 1e-6   # [solver] rtol
 
 ``--census`` solves the first report alone (0 to 1 kV in one increment) and prints, per Newton
 iteration, the residual and a census of the tip pad's fibre invariant x = I_f - 1 at its
@@ -81,11 +82,15 @@ class Census(logging.Handler):
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--census", action="store_true", help="the first report's switch census")
-    census = ap.parse_args().census
+    ap.add_argument("--rtol", type=float, default=None, help="[solver] rtol (default: frde's)")
+    args = ap.parse_args()
+    census = args.census
     with tempfile.TemporaryDirectory() as tmp:
         shutil.copy(EXAMPLE / "finger.geo", tmp)
         c = case()
         c["geometry"]["geo_file"] = str(Path(tmp) / "finger.geo")
+        if args.rtol is not None:
+            c["solver"] = {"rtol": args.rtol}
         if census:
             c["loading"].update(voltage_V=1000.0, increments=1)
             log = logging.getLogger("frde.newton")
