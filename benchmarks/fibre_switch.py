@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import re
 import shutil
 import tempfile
 import time
@@ -40,22 +41,32 @@ def case() -> dict:
     return c
 
 
+def pad_elements() -> int:
+    """Elements of the finger's tip pad: its .geo's elements_tip x elements_width x
+    elements_layer (one active layer beyond the electrode)."""
+    text = (EXAMPLE / "finger.geo").read_text()
+
+    def number(name: str) -> int:
+        return int(re.search(rf"^{name}\s*=\s*DefineNumber\[\s*(\d+)", text, re.M).group(1))
+
+    return number("elements_tip") * number("elements_width") * number("elements_layer")
+
+
 class Census(logging.Handler):
     """Records the pad's fibre invariant at every material evaluation and prints, at each of
     the Newton solver's iteration lines, the census of the latest one."""
-
-    PAD_POINTS = 1000  # the pad's batch is the only one with fibres and more points than this
 
     def __init__(self) -> None:
         super().__init__(logging.DEBUG)
         self.last: np.ndarray | None = None
         self.previous: np.ndarray | None = None
+        self.pad_elements = pad_elements()
         self._families = material_terms.FiberFamilies._families
 
         def families(term, k):
             out = self._families(term, k)
             x = out[0][1]
-            if x.size > self.PAD_POINTS:
+            if x.shape[0] == self.pad_elements:  # (the fibred active root has 96)
                 self.last = x.ravel().copy()
             return out
 
